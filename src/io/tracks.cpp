@@ -120,6 +120,9 @@ ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& c
   const int c_utc = csv::Column(header, "utc"), c_frame = csv::Column(header, "frame"),
             c_u = csv::Column(header, "u_px"), c_v = csv::Column(header, "v_px"),
             c_area = csv::Column(header, "area_px"), c_state = csv::Column(header, "state");
+  const std::array<int, 4> c_box{csv::Column(header, "bbox_x"), csv::Column(header, "bbox_y"),
+                                 csv::Column(header, "bbox_w"), csv::Column(header, "bbox_h")};
+  const bool has_box = c_box[0] >= 0 && c_box[1] >= 0 && c_box[2] >= 0 && c_box[3] >= 0;
   for (const auto& [col, name] : std::array<std::pair<int, const char*>, 4>{
            {{c_utc, "utc"}, {c_u, "u_px"}, {c_v, "v_px"}, {c_area, "area_px"}}}) {
     if (col < 0)
@@ -128,7 +131,8 @@ ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& c
                       "area_px[,state])",
                       path, first + 1, name));
   }
-  const int needed = std::max({c_utc, c_frame, c_u, c_v, c_area, c_state});
+  const int needed = std::max({c_utc, c_frame, c_u, c_v, c_area, c_state, c_box[0], c_box[1],
+                               c_box[2], c_box[3]});
   TimeBaseGuard guard;
   std::vector<Observation2d> rows;
   std::vector<int> row_lines;
@@ -160,6 +164,20 @@ ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& c
       }
       o.frame = static_cast<std::int64_t>(*f);
     }
+    if (has_box && !cells[c_box[2]].empty()) {
+      std::array<int, 4> b{};
+      bool ok = true;
+      for (size_t k = 0; k < 4 && ok; ++k) {
+        const auto x = csv::ParseDouble(cells[c_box[k]]);
+        ok = x && *x == std::floor(*x) && std::abs(*x) < 1e7;
+        if (ok) b[k] = static_cast<int>(*x);
+      }
+      if (!ok || b[2] < 0 || b[3] < 0) {
+        reject("bbox_x, bbox_y, bbox_w, bbox_h must be integers (w, h >= 0)");
+        continue;
+      }
+      o.bbox = {b[0], b[1], b[2], b[3]};
+    }
     if (c_state >= 0) {
       const auto s = ParseState(cells[c_state]);
       if (!s) {
@@ -180,10 +198,15 @@ ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& c
 void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
   std::ofstream out(path);
   if (!out) throw InputError(path + ": cannot open for writing");
-  out << "utc,frame,u_px,v_px,area_px,state\n";
+  out << "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state\n";
   for (const auto& o : track.obs) {
-    out << fmt::format("{},{},{:.4f},{:.4f},{:.1f},{}\n", FormatUtc(o.t, track.base), o.frame,
-                       o.px.x(), o.px.y(), o.area_px, StateName(o.state));
+    out << fmt::format("{},{},{:.4f},{:.4f},{:.1f},", FormatUtc(o.t, track.base), o.frame,
+                       o.px.x(), o.px.y(), o.area_px);
+    if (o.bbox.empty())
+      out << ",,,,";
+    else
+      out << fmt::format("{},{},{},{},", o.bbox.x, o.bbox.y, o.bbox.width, o.bbox.height);
+    out << StateName(o.state) << "\n";
   }
   if (!out) throw InputError(path + ": write failed");
 }

@@ -16,12 +16,20 @@ namespace deptrack::io {
 
 enum class DetectionState { kDetected, kCoasting, kNone };
 
+// Axis-aligned bounding box of a blob, pixels (x, y of the top-left pixel);
+// width 0 = not known.
+struct PixelBox {
+  int x = 0, y = 0, width = 0, height = 0;
+  bool empty() const { return width <= 0 || height <= 0; }
+};
+
 // One camera's measurement at one instant.
 struct Observation2d {
   TimeNs t = 0;              // UTC stamp of the measurement
   std::int64_t frame = -1;   // frame index, -1 when unknown
   Eigen::Vector2d px{0, 0};  // centroid, pixels
   double area_px = 0.0;      // blob area, pixels
+  PixelBox bbox;             // blob bounding box (empty when not known)
   DetectionState state = DetectionState::kDetected;
 };
 
@@ -48,8 +56,9 @@ struct ReadResult {
   std::vector<Diagnostic> rejected;  // bad lines, each named; the rest is in value
 };
 
-// deptrack's own 2-D track CSV: header "utc,frame,u_px,v_px,area_px[,...]".
-// Extra columns are ignored; rows with state "none" are kept as kNone.
+// deptrack's own 2-D track CSV: header
+// "utc,frame,u_px,v_px,area_px[,bbox_x,bbox_y,bbox_w,bbox_h][,state]".
+// Other columns are ignored; rows with state "none" are kept as kNone.
 ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& camera);
 void WriteTrack2dCsv(const std::string& path, const Track2d& track);
 
