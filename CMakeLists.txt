@@ -21,6 +21,9 @@ find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(Threads REQUIRED)
+find_path(READERWRITERQUEUE_INCLUDE_DIR readerwriterqueue/readerwritercircularbuffer.h REQUIRED)
 
 # Warnings are errors on our code only; third-party headers come in as SYSTEM.
 set(DEPTRACK_WARNINGS -Wall -Wextra -Werror -Wshadow -Wnon-virtual-dtor -Wpedantic)
@@ -40,8 +43,11 @@ target_compile_options(deptrack_lib PRIVATE ${DEPTRACK_WARNINGS})
 target_compile_definitions(deptrack_lib PUBLIC DEPTRACK_VERSION="${PROJECT_VERSION}"
                                                DEPTRACK_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(deptrack_lib PUBLIC Eigen3::Eigen Ceres::ceres ${GeographicLib_LIBRARIES}
-                                          spdlog::spdlog fmt::fmt tomlplusplus::tomlplusplus)
-target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS})
+                                          spdlog::spdlog fmt::fmt tomlplusplus::tomlplusplus
+                                          ${OpenCV_LIBS} Threads::Threads)
+target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS}
+                                                      ${OpenCV_INCLUDE_DIRS}
+                                                      ${READERWRITERQUEUE_INCLUDE_DIR})
 
 # The executable: main only dispatches subcommands (src/app/).
 file(GLOB DEPTRACK_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/app/*.cpp)
