@@ -16,6 +16,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # video encode/decode for simulation and replay
   ffmpeg
+  time
 )
 
 missing=()

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string_view>
 
 #include "io/csv.hpp"
 
@@ -69,7 +70,10 @@ io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path) {
           {path, line_no, fmt::format("{} columns, header has {}", cells.size(), header.size())});
       continue;
     }
-    if (cells[c_status] != "ok") continue;
+    // Raw points are usable when "ok"; fused tracks mark theirs "filtered"
+    // or "smoothed". Everything else is a failure the writer already flagged.
+    const std::string_view status = cells[c_status];
+    if (status != "ok" && status != "filtered" && status != "smoothed") continue;
     const auto t = ParseUtc(cells[c_t]);
     const auto e = csv::ParseDouble(cells[c_e]), n = csv::ParseDouble(cells[c_n]),
                u = csv::ParseDouble(cells[c_u]);
@@ -99,7 +103,7 @@ io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path) {
 
 Evaluation Evaluate(const PointTrack& track, const io::TruthTrack& truth,
                     const geo::LocalFrame& frame, const geo::RunwayFrame& runway,
-                    const std::vector<double>& range_edges_m) {
+                    const std::vector<double>& range_edges_m, double max_range_m) {
   if (!track.points.empty() && !truth.samples.empty() && track.base != truth.base)
     throw InputError("track and truth use different time bases (time of day vs full date)");
   Evaluation ev;
@@ -114,13 +118,17 @@ Evaluation Evaluate(const PointTrack& track, const io::TruthTrack& truth,
       continue;
     }
     ++ev.n_points;
+    const double range = truth_enu->head<2>().norm();
+    if (range > max_range_m) {
+      ++ev.n_beyond_range;
+      continue;
+    }
     const Eigen::Vector3d e_enu = p.p_enu_m - *truth_enu;
     const auto est = runway.FromEnu(p.p_enu_m);
     const auto tru = runway.FromEnu(*truth_enu);
     const geo::RunwayCoords d{est.along_m - tru.along_m, est.cross_m - tru.cross_m,
                               est.height_m - tru.height_m};
     all.Add(d, e_enu);
-    const double range = truth_enu->head<2>().norm();
     if (first) ev.first_range_m = range;
     first = false;
     ev.last_range_m = range;
@@ -154,8 +162,10 @@ Evaluation Evaluate(const PointTrack& track, const io::TruthTrack& truth,
 
 std::string FormatEvaluation(const Evaluation& e) {
   std::string out;
-  out += fmt::format("points compared with truth: {} ({} outside the truth track)\n", e.n_points,
+  out += fmt::format("points compared with truth: {} ({} outside the truth track", e.n_points,
                      e.n_without_truth);
+  if (e.n_beyond_range > 0) out += fmt::format(", {} beyond the range limit", e.n_beyond_range);
+  out += ")\n";
   out += fmt::format("range covered: {:.0f} m to {:.0f} m from the origin\n", e.first_range_m,
                      e.last_range_m);
   out += fmt::format(

@@ -1,17 +1,49 @@
-// `deptrack evaluate`: a 3-D track (points CSV) against a GPS truth track.
+// `deptrack evaluate`: a 3-D track (points, filtered or smoothed CSV)
+// against a GPS truth track; with the 2-D tracks and a simulated video's
+// per-frame truth, also the trackers' continuity and false tracks.
 #include <fmt/core.h>
 #include <spdlog/spdlog.h>
 
+#include <limits>
+
 #include "app/command.hpp"
 #include "deptrack/analysis/evaluate.hpp"
+#include "deptrack/analysis/tracking.hpp"
+#include "deptrack/core/error.hpp"
 #include "deptrack/site/site.hpp"
+#include "deptrack/video/stamps.hpp"
 
 namespace deptrack::app {
 namespace {
 
 struct Options {
   std::string points, truth, site;
+  std::vector<std::string> tracks;  // name=path
+  std::vector<std::string> frames;  // name=path of a stamps sidecar with truth columns
+  double max_range_m = std::numeric_limits<double>::infinity();
+  analysis::TrackingOptions tracking;
 };
+
+std::pair<std::string, std::string> SplitSpec(const std::string& spec, const char* option) {
+  const size_t eq = spec.find('=');
+  if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
+    throw ConfigError(fmt::format("{} '{}': expected NAME=PATH", option, spec));
+  return {spec.substr(0, eq), spec.substr(eq + 1)};
+}
+
+analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& path) {
+  auto r = video::ReadFrameStamps(path);
+  for (const auto& d : r.rejected) spdlog::warn("{}", d.str());
+  analysis::CameraTruth t;
+  t.camera = camera;
+  for (const auto& s : r.value) {
+    if (!s.truth)
+      throw InputError(path + ": has no truth columns (visible,u_true_px,v_true_px,area_true_px)"
+                              "; only a simulated video's sidecar has them");
+    t.frames.push_back({s.frame, s.utc, s.truth->visible, s.truth->px, s.truth->area_px});
+  }
+  return t;
+}
 
 int Run(const Options& o) {
   const auto site = site::LoadSite(o.site);
@@ -20,23 +52,57 @@ int Run(const Options& o) {
       o.truth, site.geoid_separation_given ? std::optional(site.geoid_separation_m) : std::nullopt);
   for (const auto& d : points.rejected) spdlog::warn("{}", d.str());
   for (const auto& d : truth.rejected) spdlog::warn("{}", d.str());
-  const auto ev = analysis::Evaluate(points.value, truth.value, site.Frame(), site.Runway());
+  const auto ev = analysis::Evaluate(points.value, truth.value, site.Frame(), site.Runway(),
+                                     {0, 1000, 2000, 3000, 5000, 8000, 20000}, o.max_range_m);
   fmt::print("{}: {} rows, {} with a 3-D point\n", o.points, points.value.rows,
              points.value.points.size());
   fmt::print("{}", analysis::FormatEvaluation(ev));
+
+  if (!o.tracks.empty() || !o.frames.empty()) {
+    std::vector<io::Track2d> tracks;
+    std::vector<analysis::CameraTruth> frame_truth;
+    for (const auto& spec : o.tracks) {
+      const auto [name, path] = SplitSpec(spec, "--track2d");
+      auto r = io::ReadTrack2dCsv(path, name);
+      for (const auto& d : r.rejected) spdlog::warn("{}", d.str());
+      tracks.push_back(std::move(r.value));
+    }
+    for (const auto& spec : o.frames) {
+      const auto [name, path] = SplitSpec(spec, "--frames");
+      frame_truth.push_back(FrameTruth(name, path));
+    }
+    const auto te = analysis::EvaluateTracking(tracks, frame_truth, o.tracking);
+    fmt::print("\n2-D tracking against the per-frame truth (aircraft >= {:.0f} px in every "
+               "camera):\n{}",
+               o.tracking.min_area_px, analysis::FormatTracking(te));
+  }
   return ev.n_points > 0 ? kExitOk : kExitDataErr;
 }
 
-const bool kRegistered =
-    RegisterCommand("evaluate", "Compare a 3-D track with a GPS truth track", [](CLI::App& sub) {
+const bool kRegistered = RegisterCommand(
+    "evaluate", "Compare a 3-D track (and 2-D tracks) with the truth", [](CLI::App& sub) {
       auto o = std::make_shared<Options>();
-      sub.add_option("--points", o->points, "points CSV written by `deptrack triangulate`")
+      sub.add_option("--points", o->points,
+                     "points CSV of `deptrack triangulate`, or filtered/smoothed CSV of replay")
           ->required()
           ->check(CLI::ExistingFile);
       sub.add_option("--truth", o->truth, "GPS truth CSV")->required()->check(CLI::ExistingFile);
       sub.add_option("--site", o->site, "site file (frame origin, runway)")
           ->required()
           ->check(CLI::ExistingFile);
+      sub.add_option("--max-range", o->max_range_m,
+                     "leave out points whose true horizontal range from the origin exceeds "
+                     "this, metres");
+      sub.add_option("--track2d", o->tracks, "NAME=PATH of a camera's 2-D track (replay output)");
+      sub.add_option("--frames", o->frames,
+                     "NAME=PATH of a simulated video's stamps sidecar (per-frame truth)");
+      sub.add_option("--min-area", o->tracking.min_area_px,
+                     "continuity counts frames where the aircraft covers at least this many "
+                     "pixels in every camera")
+          ->capture_default_str();
+      sub.add_option("--match-px", o->tracking.match_px,
+                     "a detection this close to the true position is correct, pixels")
+          ->capture_default_str();
       return [o] { return Run(*o); };
     });
 

@@ -5,6 +5,7 @@
 // and how well the track's own σ describes its errors. Pure functions.
 
 #include <Eigen/Core>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -28,9 +29,11 @@ struct PointTrack {
   int rows = 0;  // all rows read, including those without a 3-D point
 };
 
-// Reads the CSV written by `deptrack triangulate` (columns found by header
-// name: utc, e_m, n_m, u_m, sigma_e_m, sigma_n_m, sigma_u_m, status). Rows
-// without a 3-D point are counted but not returned.
+// Reads the CSV written by `deptrack triangulate` or the filtered/smoothed
+// tracks of `deptrack replay` (columns found by header name: utc, e_m, n_m,
+// u_m, sigma_e_m, sigma_n_m, sigma_u_m, status). Rows whose status is not
+// ok, filtered or smoothed, or without a 3-D point, are counted but not
+// returned.
 io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path);
 
 struct ErrorStats {
@@ -46,6 +49,7 @@ struct BinStats {
 struct Evaluation {
   int n_points = 0;                 // 3-D points with truth at their stamp
   int n_without_truth = 0;          // points outside the truth track
+  int n_beyond_range = 0;           // points farther than max_range_m (not evaluated)
   ErrorStats along, cross, height;  // runway frame, metres
   ErrorStats horizontal;            // |(dE, dN)|, metres
   ErrorStats vertical;              // dU, metres
@@ -55,11 +59,13 @@ struct Evaluation {
   double first_range_m = 0, last_range_m = 0;
 };
 
-// `range_edges_m` are the bin edges of horizontal range from the origin.
+// `range_edges_m` are the bin edges of horizontal range from the origin;
+// points whose true position is farther than max_range_m are left out.
 Evaluation Evaluate(const PointTrack& track, const io::TruthTrack& truth,
                     const geo::LocalFrame& frame, const geo::RunwayFrame& runway,
                     const std::vector<double>& range_edges_m = {0, 1000, 2000, 3000, 5000, 8000,
-                                                                20000});
+                                                                20000},
+                    double max_range_m = std::numeric_limits<double>::infinity());
 
 // A plain-text report with a Markdown table per range bin.
 std::string FormatEvaluation(const Evaluation& e);

@@ -1,0 +1,130 @@
+#pragma once
+// The tracking pipeline, shaped as the live service runs it:
+//
+//   source thread (per camera) ──frames──▶ tracker thread (per camera)
+//        ──2-D observations──▶ fusion thread (merges the cameras in time
+//        order, runs the stereo filter) ──observations + 3-D states──▶ writer
+//        thread (the Sink).
+//
+// Every arrow is a BoundedQueue (queue.hpp) with its own overflow policy and
+// counters. Each stage owns its thread and ends when its input ends; a
+// broken input (a corrupt video, a frame of the wrong size) ends that
+// camera's stream with the error recorded, and everything already tracked
+// is still delivered. Replay runs file sources with kBlock (never drop); the
+// service will run live sources with kDropOldest.
+//
+// The offline products (RTS-smoothed track) are computed when the stream
+// has ended, from the filter's history.
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "deptrack/camera/camera.hpp"
+#include "deptrack/fusion/filter.hpp"
+#include "deptrack/io/tracks.hpp"
+#include "deptrack/pipeline/queue.hpp"
+#include "deptrack/track/tracker.hpp"
+#include "deptrack/video/source.hpp"
+
+namespace deptrack::pipeline {
+
+struct CameraStream {
+  std::string name;                             // "master", "remote", ...
+  std::unique_ptr<video::FrameSource> source;   // owned by the pipeline
+  const camera::Camera* camera = nullptr;       // not owned; outlives the pipeline
+  double clock_offset_s = 0.0;                  // stamp + offset = GPS time
+  track::TrackerOptions tracker;
+};
+
+// The writer stage: called on the writer thread only, in the order the
+// fusion stage produced things (time order across cameras).
+class Sink {
+ public:
+  virtual ~Sink() = default;
+  virtual void OnObservation(int camera, const io::Observation2d& obs) = 0;
+  virtual void OnState(const fusion::FusedState& state) = 0;
+};
+
+struct PipelineOptions {
+  OverflowPolicy frame_policy = OverflowPolicy::kBlock;
+  std::size_t frame_queue_capacity = 16;          // frames per camera
+  std::size_t observation_queue_capacity = 4096;  // 2-D observations per camera
+  std::size_t output_queue_capacity = 4096;       // items to the writer
+  // Pace each source to its stamps (as a live camera delivers), instead of
+  // as fast as the machine allows.
+  bool realtime = false;
+  // The fusion stage waits at most this long for a camera that has nothing
+  // queued before it goes on without it (a dead live camera must not stall
+  // the track); an observation older than what was already fused is then
+  // dropped and counted. Zero waits forever (replay: strict time order).
+  std::chrono::milliseconds max_merge_wait{0};
+  double pixel_sigma_px = 0.5;  // σ of a detected centroid, pixels, for fusion
+  fusion::FilterOptions fusion;
+  std::string Validate() const;  // empty when valid, else names the field
+};
+
+struct CameraReport {
+  std::string name;
+  std::int64_t frames_read = 0;
+  std::int64_t expected_frames = -1;
+  QueueCounters frame_queue;
+  QueueCounters observation_queue;
+  track::TrackerStats tracker;
+  std::int64_t late_observations = 0;  // dropped by the merge (live only)
+  double source_busy_s = 0.0;          // decode + plane extraction
+  double tracker_busy_s = 0.0;
+  std::string error;  // empty, or why this camera's stream ended early
+};
+
+struct PipelineResult {
+  std::vector<io::Track2d> tracks;  // per camera, camera stamps, as tracked
+  std::vector<fusion::FusedState> filtered;
+  std::vector<fusion::FusedState> smoothed;
+  fusion::FilterStats fusion_stats;
+  std::vector<CameraReport> cameras;
+  QueueCounters output_queue;
+  double fusion_busy_s = 0.0;
+  double wall_s = 0.0;
+  std::string fusion_error;  // empty unless the fusion stage failed
+  bool ok() const;           // no camera and no fusion error
+};
+
+// Frames read so far, per camera: for progress bars.
+struct Progress {
+  std::vector<std::int64_t> frames_read;
+  std::vector<std::int64_t> expected_frames;
+  std::int64_t states = 0;
+  bool done = false;
+};
+
+class Pipeline {
+ public:
+  // Throws ConfigError on invalid options, a stream without a source or a
+  // camera, or tracker options the tracker refuses.
+  Pipeline(std::vector<CameraStream> streams, const PipelineOptions& options, Sink* sink);
+  ~Pipeline();  // stops and joins if still running
+  Pipeline(const Pipeline&) = delete;
+  Pipeline& operator=(const Pipeline&) = delete;
+
+  void Start();
+  // Asks the sources to stop reading; the stages then drain and end.
+  void RequestStop();
+  // Joins every stage and returns the result (smoothing done). Call once.
+  PipelineResult Wait();
+  Progress progress() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Start + Wait.
+PipelineResult RunPipeline(std::vector<CameraStream> streams, const PipelineOptions& options,
+                           Sink* sink);
+
+}  // namespace deptrack::pipeline

@@ -1,0 +1,55 @@
+#pragma once
+// Where frames come from. A FrameSource yields one camera's frames in order,
+// each with its image plane and UTC stamp; the pipeline runs one source per
+// camera on its own thread. Files now; live cameras (RTSP/MJPEG/V4L2) are
+// further implementations of the same interface.
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "deptrack/camera/camera.hpp"
+#include "deptrack/core/time.hpp"
+#include "deptrack/video/frame.hpp"
+
+namespace deptrack::video {
+
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  // The next frame, or nullopt at the regular end of the stream. Throws
+  // InputError when the stream is broken (undecodable or truncated data, a
+  // frame of another size, a frame without a stamp): frames already returned
+  // stay valid.
+  virtual std::optional<Frame> Next() = 0;
+  virtual camera::ImageSize size() const = 0;
+  // Frames the source expects to deliver, -1 when unknown (live).
+  virtual std::int64_t expected_frames() const = 0;
+  virtual TimeBase time_base() const = 0;
+  virtual std::string description() const = 0;  // e.g. the file name
+};
+
+// "green" (the dissertation's choice), "red", "blue" or "gray".
+Plane ParsePlane(std::string_view text, std::string_view what);
+std::string_view ToString(Plane p);
+
+// The chosen plane of a decoded image as CV_8UC1 (a grey image is
+// returned as is, whatever the plane).
+cv::Mat ExtractPlane(const cv::Mat& image, Plane plane);
+
+struct VideoFileOptions {
+  Plane plane = Plane::kGreen;
+  std::string stamps_path;  // empty: the video's sidecar, <video>.stamps.csv
+};
+
+// A recorded video file (anything FFmpeg decodes: MJPEG AVI, H.264 MP4, ...)
+// with its per-frame UTC stamps from the sidecar. Throws InputError naming
+// the file when the video is missing, cannot be decoded or has no frames,
+// when the sidecar is missing or malformed, or when it has fewer stamps
+// than the video has frames.
+std::unique_ptr<FrameSource> OpenVideoFile(const std::string& path,
+                                           const VideoFileOptions& options = {});
+
+}  // namespace deptrack::video

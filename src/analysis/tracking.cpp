@@ -1,0 +1,121 @@
+#include "deptrack/analysis/tracking.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <optional>
+
+#include "deptrack/core/error.hpp"
+
+namespace deptrack::analysis {
+namespace {
+
+// The truth at time t by linear interpolation between the bracketing
+// frames; nullopt outside the truth or when either frame is not visible.
+std::optional<TruthFrame> TruthAt(const CameraTruth& truth, TimeNs t) {
+  const auto& f = truth.frames;
+  const auto it = std::lower_bound(f.begin(), f.end(), t,
+                                   [](const TruthFrame& a, TimeNs x) { return a.t < x; });
+  if (it == f.end()) return std::nullopt;
+  if (it->t == t) return it->visible ? std::optional(*it) : std::nullopt;
+  if (it == f.begin()) return std::nullopt;
+  const auto& b = *it;
+  const auto& a = *(it - 1);
+  if (!a.visible || !b.visible) return std::nullopt;
+  const double w = static_cast<double>(t - a.t) / static_cast<double>(b.t - a.t);
+  TruthFrame out = a;
+  out.t = t;
+  out.px = (1 - w) * a.px + w * b.px;
+  out.area_px = (1 - w) * a.area_px + w * b.area_px;
+  return out;
+}
+
+}  // namespace
+
+std::string TrackingOptions::Validate() const {
+  if (!(min_area_px >= 0)) return "min_area_px must be >= 0";
+  if (!(match_px > 0)) return "match_px must be > 0";
+  if (max_gap_frames < 1) return "max_gap_frames must be >= 1";
+  return {};
+}
+
+TrackingEvaluation EvaluateTracking(const std::vector<io::Track2d>& tracks,
+                                    const std::vector<CameraTruth>& truth,
+                                    const TrackingOptions& options) {
+  if (const auto why = options.Validate(); !why.empty())
+    throw ConfigError("tracking evaluation: " + why);
+  auto truth_of = [&](const std::string& name) -> const CameraTruth& {
+    for (const auto& t : truth)
+      if (t.camera == name) return t;
+    throw InputError(fmt::format("no per-frame truth for camera '{}'", name));
+  };
+  TrackingEvaluation e;
+  e.continuity = tracks.empty() ? 0.0 : 1.0;
+  for (const auto& track : tracks) {
+    const CameraTruth& mine = truth_of(track.camera);
+    CameraTracking c;
+    c.camera = track.camera;
+
+    // Detections, judged against the truth at their own stamps.
+    std::vector<const io::Observation2d*> det;
+    for (const auto& o : track.obs)
+      if (o.state == io::DetectionState::kDetected) det.push_back(&o);
+    std::vector<bool> correct(det.size(), false);
+    for (size_t i = 0; i < det.size(); ++i) {
+      const auto at = TruthAt(mine, det[i]->t);
+      correct[i] = at && (det[i]->px - at->px).norm() <= options.match_px;
+      ++c.detections;
+      (correct[i] ? c.correct_detections : c.false_detections)++;
+    }
+
+    // Tracks: runs of detections without long gaps; false when most of
+    // their detections are.
+    for (size_t i = 0; i < det.size();) {
+      size_t j = i + 1;
+      while (j < det.size() && det[j]->frame - det[j - 1]->frame <= options.max_gap_frames) ++j;
+      const auto n_false = std::count(correct.begin() + static_cast<std::ptrdiff_t>(i),
+                                      correct.begin() + static_cast<std::ptrdiff_t>(j), false);
+      ++c.tracks;
+      if (2 * n_false > static_cast<std::ptrdiff_t>(j - i)) ++c.false_tracks;
+      i = j;
+    }
+
+    // Continuity over the frames in which the aircraft was trackable in
+    // every camera (the others' truth interpolated to this frame's time).
+    std::vector<std::int64_t> tracked;
+    for (size_t i = 0; i < det.size(); ++i)
+      if (correct[i]) tracked.push_back(det[i]->frame);
+    std::sort(tracked.begin(), tracked.end());
+    for (const auto& f : mine.frames) {
+      if (!f.visible || f.area_px < options.min_area_px) continue;
+      bool everywhere = true;
+      for (const auto& other : truth) {
+        if (other.camera == mine.camera) continue;
+        const auto at = TruthAt(other, f.t);
+        everywhere = everywhere && at && at->area_px >= options.min_area_px;
+      }
+      if (!everywhere) continue;
+      ++c.trackable_frames;
+      if (std::binary_search(tracked.begin(), tracked.end(), f.frame)) ++c.tracked_frames;
+    }
+    e.false_tracks += c.false_tracks;
+    e.continuity = std::min(e.continuity, c.continuity());
+    e.cameras.push_back(c);
+  }
+  return e;
+}
+
+std::string FormatTracking(const TrackingEvaluation& e) {
+  std::string s =
+      "| camera | trackable frames | tracked | continuity | detections | false detections | "
+      "tracks | false tracks |\n|---|---:|---:|---:|---:|---:|---:|---:|\n";
+  for (const auto& c : e.cameras)
+    s += fmt::format("| {} | {} | {} | {:.2f} % | {} | {} | {} | {} |\n", c.camera,
+                     c.trackable_frames, c.tracked_frames, 100 * c.continuity(), c.detections,
+                     c.false_detections, c.tracks, c.false_tracks);
+  s += fmt::format("continuity (worst camera) {:.2f} %, false tracks {}\n", 100 * e.continuity,
+                   e.false_tracks);
+  return s;
+}
+
+}  // namespace deptrack::analysis

@@ -1,0 +1,123 @@
+// `deptrack replay`: recorded videos of the site's cameras → the tracking
+// pipeline → 2-D tracks, raw triangulation, filtered and smoothed 3-D
+// tracks and a summary.
+#include <fmt/core.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <toml++/toml.hpp>
+
+#include "app/command.hpp"
+#include "deptrack/core/error.hpp"
+#include "deptrack/pipeline/replay.hpp"
+
+namespace deptrack::app {
+namespace {
+
+struct Options {
+  std::vector<std::string> calibs;
+  std::vector<std::string> videos;  // name=path
+  std::string site = std::string(DEPTRACK_SOURCE_DIR) + "/config/kokc_17r.toml";
+  std::string tracker_config;
+  std::string plane = "green";
+  std::string out = "out/replay";
+  double pixel_sigma_px = 0.5;
+  std::size_t queue_capacity = 16;
+  bool realtime = false;
+  bool progress = false;
+  bool no_progress = false;
+  bool ignore_clock_offset = false;
+};
+
+void PrintProgress(const pipeline::Progress& p) {
+  std::string line = "\r";
+  for (size_t i = 0; i < p.frames_read.size(); ++i) {
+    const double total = static_cast<double>(std::max<std::int64_t>(p.expected_frames[i], 1));
+    const double frac = std::min(1.0, static_cast<double>(p.frames_read[i]) / total);
+    const int filled = static_cast<int>(frac * 20);
+    line += fmt::format("[{}{}] {:>3.0f}%  ", std::string(filled, '#'),
+                        std::string(20 - filled, '.'), 100 * frac);
+  }
+  line += fmt::format("{} states", p.states);
+  std::fputs(line.c_str(), stderr);
+  if (p.done) std::fputs("\n", stderr);
+  std::fflush(stderr);
+}
+
+int Run(const Options& o) {
+  pipeline::ReplayOptions ro;
+  for (const std::string& spec : o.videos) {
+    const size_t eq = spec.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
+      throw ConfigError("--video '" + spec + "': expected NAME=PATH (e.g. master=master.avi)");
+    ro.videos.push_back({spec.substr(0, eq), spec.substr(eq + 1), ""});
+  }
+  std::vector<camera::CameraCalibration> cals;
+  for (const std::string& path : o.calibs) cals.push_back(camera::LoadCalibration(path));
+  const site::Site site = site::LoadSite(o.site);
+  if (!o.tracker_config.empty()) {
+    toml::table doc;
+    try {
+      doc = toml::parse_file(o.tracker_config);
+    } catch (const toml::parse_error& e) {
+      throw ConfigError(fmt::format("{}:{}: {}", o.tracker_config, e.source().begin.line,
+                                    e.description()));
+    }
+    const auto* table = doc["tracker"].as_table();
+    if (!table) throw ConfigError(o.tracker_config + ": no [tracker] table");
+    ro.tracker = track::TrackerOptionsFromToml(*table, o.tracker_config);
+  }
+  ro.plane = video::ParsePlane(o.plane, "--plane");
+  ro.pipeline.realtime = o.realtime;
+  ro.pipeline.pixel_sigma_px = o.pixel_sigma_px;
+  ro.pipeline.frame_queue_capacity = o.queue_capacity;
+  ro.triangulation.pixel_sigma_px = o.pixel_sigma_px;
+  ro.apply_clock_offsets = !o.ignore_clock_offset;
+  ro.out_dir = o.out;
+  const bool show = o.progress || (!o.no_progress && isatty(STDERR_FILENO));
+  const auto r = pipeline::RunReplay(cals, site, ro,
+                                     show ? std::function<void(const pipeline::Progress&)>(
+                                                PrintProgress)
+                                          : nullptr);
+  for (const std::string& w : r.raw.warnings) spdlog::warn("{}", w);
+  fmt::print("{}", r.summary);
+  for (const auto& f : r.files) fmt::print("wrote {}\n", f);
+  if (!r.pipeline.ok()) {
+    for (const auto& c : r.pipeline.cameras)
+      if (!c.error.empty()) spdlog::error("{}: {}", c.name, c.error);
+    if (!r.pipeline.fusion_error.empty()) spdlog::error("fusion: {}", r.pipeline.fusion_error);
+    return kExitDataErr;  // what was tracked before the error is written
+  }
+  return kExitOk;
+}
+
+const bool kRegistered = RegisterCommand(
+    "replay", "Track a departure in recorded videos (2-D tracks, raw, filtered, smoothed 3-D)",
+    [](CLI::App& sub) {
+      auto o = std::make_shared<Options>();
+      sub.add_option("--calib", o->calibs, "Calibration file (TOML), once per camera")
+          ->required();
+      sub.add_option("--video", o->videos,
+                     "NAME=PATH of a camera's video (stamps in PATH.stamps.csv), once per camera")
+          ->required();
+      sub.add_option("--site", o->site, "Site file")->capture_default_str();
+      sub.add_option("--tracker-config", o->tracker_config,
+                     "TOML file with a [tracker] table (config/tracker.toml)");
+      sub.add_option("--plane", o->plane, "Image plane the tracker uses: green, red, blue, gray")
+          ->capture_default_str();
+      sub.add_option("--pixel-sigma", o->pixel_sigma_px, "Centroid noise σ, pixels")
+          ->capture_default_str();
+      sub.add_option("--queue-capacity", o->queue_capacity, "Frames queued per camera")
+          ->capture_default_str();
+      sub.add_option("--out", o->out, "Output directory")->capture_default_str();
+      sub.add_flag("--realtime", o->realtime, "Pace the videos to their stamps");
+      sub.add_flag("--progress", o->progress, "Show a progress bar (default: on a terminal)");
+      sub.add_flag("--no-progress", o->no_progress, "Never show a progress bar");
+      sub.add_flag("--ignore-clock-offset", o->ignore_clock_offset,
+                   "Do not shift the stamps by the calibrations' clock offsets");
+      return [o] { return Run(*o); };
+    });
+
+}  // namespace
+}  // namespace deptrack::app

@@ -1,0 +1,164 @@
+#include "deptrack/pipeline/replay.hpp"
+
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <fstream>
+#include <thread>
+#include <map>
+#include <set>
+
+#include "deptrack/core/error.hpp"
+#include "deptrack/fusion/output.hpp"
+
+namespace deptrack::pipeline {
+namespace {
+
+// The detections only: coasting rows are the tracker's predictions, not
+// measurements, and must not be triangulated.
+io::Track2d Detections(const io::Track2d& t) {
+  io::Track2d d;
+  d.camera = t.camera;
+  d.base = t.base;
+  for (const auto& o : t.obs)
+    if (o.state == io::DetectionState::kDetected) d.obs.push_back(o);
+  return d;
+}
+
+}  // namespace
+
+ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibrations,
+                       const site::Site& site, const ReplayOptions& options,
+                       const std::function<void(const Progress&)>& on_progress) {
+  if (options.videos.size() < 2)
+    throw ConfigError("replay needs the videos of at least two cameras");
+  std::map<std::string, const camera::CameraCalibration*> by_name;
+  for (const auto& c : calibrations) by_name[c.name] = &c;
+  std::set<std::string> seen;
+  std::vector<std::unique_ptr<camera::Camera>> models;
+  std::vector<CameraStream> streams;
+  std::vector<camera::CameraCalibration> used;
+  for (const auto& v : options.videos) {
+    const auto it = by_name.find(v.camera);
+    if (it == by_name.end())
+      throw ConfigError(fmt::format("video {} is for camera '{}', which has no calibration",
+                                    v.path, v.camera));
+    if (!seen.insert(v.camera).second)
+      throw ConfigError(fmt::format("camera '{}' has two videos", v.camera));
+    const auto& cal = *it->second;
+    if (const double d = triangulate::OriginMismatchM(cal, site);
+        d > options.triangulation.max_origin_mismatch_m)
+      throw ConfigError(fmt::format(
+          "calibration of '{}' is in an ENU frame {:.3f} m from the site's origin", cal.name, d));
+    CameraStream s;
+    s.name = v.camera;
+    s.source = video::OpenVideoFile(v.path, {options.plane, v.stamps});
+    const auto size = s.source->size();
+    if (size.width != cal.image.width || size.height != cal.image.height)
+      throw InputError(fmt::format("{}: frames are {}x{} but camera '{}' is calibrated for {}x{}",
+                                   v.path, size.width, size.height, cal.name, cal.image.width,
+                                   cal.image.height));
+    models.push_back(cal.MakeCamera());
+    s.camera = models.back().get();
+    s.clock_offset_s = options.apply_clock_offsets ? cal.fit.clock_offset_s : 0.0;
+    s.tracker = options.tracker;
+    streams.push_back(std::move(s));
+    used.push_back(cal);
+  }
+
+  ReplayResult r;
+  {
+    Pipeline p(std::move(streams), options.pipeline, nullptr);
+    p.Start();
+    if (on_progress) {
+      // The pipeline's threads do the work; this one only reports.
+      std::thread reporter([&] {
+        for (;;) {
+          const auto pr = p.progress();
+          on_progress(pr);
+          if (pr.done) break;
+          std::this_thread::sleep_for(std::chrono::milliseconds(200));
+        }
+      });
+      r.pipeline = p.Wait();
+      reporter.join();
+    } else {
+      r.pipeline = p.Wait();
+    }
+  }
+
+  std::vector<io::Track2d> detections;
+  for (const auto& t : r.pipeline.tracks) detections.push_back(Detections(t));
+  auto job = options.triangulation;
+  job.apply_clock_offsets = options.apply_clock_offsets;
+  bool have_points = true;
+  for (const auto& d : detections) have_points = have_points && !d.obs.empty();
+  if (have_points) r.raw = triangulate::RunJob(used, detections, site, job);
+
+  if (!options.out_dir.empty()) {
+    namespace fs = std::filesystem;
+    fs::create_directories(options.out_dir);
+    const auto frame = site.Frame();
+    const auto runway = site.Runway();
+    for (const auto& t : r.pipeline.tracks) {
+      const std::string path = options.out_dir + "/" + t.camera + "_track2d.csv";
+      io::WriteTrack2dCsv(path, t);
+      r.files.push_back(path);
+    }
+    const TimeBase base = r.pipeline.tracks.front().base;
+    const std::string points = options.out_dir + "/points.csv";
+    triangulate::WritePointsCsv(points, r.raw.rows, base, frame, runway);
+    r.files.push_back(points);
+    const std::string filtered = options.out_dir + "/filtered.csv";
+    fusion::WriteFusedCsv(filtered, r.pipeline.filtered, frame, runway, base, "filtered");
+    r.files.push_back(filtered);
+    const std::string smoothed = options.out_dir + "/smoothed.csv";
+    fusion::WriteFusedCsv(smoothed, r.pipeline.smoothed, frame, runway, base, "smoothed");
+    r.files.push_back(smoothed);
+  }
+  r.summary = FormatReplaySummary(r);
+  if (!options.out_dir.empty()) {
+    const std::string path = options.out_dir + "/summary.txt";
+    std::ofstream out(path);
+    out << r.summary;
+    if (!out) throw InputError(path + ": write failed");
+    r.files.push_back(path);
+  }
+  return r;
+}
+
+std::string FormatReplaySummary(const ReplayResult& r) {
+  const auto& p = r.pipeline;
+  std::string s;
+  s += "camera   frames   expected  detected  coasting  dropped  tracks  decode_s  track_s  "
+       "status\n";
+  for (size_t i = 0; i < p.cameras.size(); ++i) {
+    const auto& c = p.cameras[i];
+    std::int64_t det = 0, coast = 0;
+    for (const auto& o : p.tracks[i].obs) {
+      det += o.state == io::DetectionState::kDetected;
+      coast += o.state == io::DetectionState::kCoasting;
+    }
+    s += fmt::format("{:<8} {:>6} {:>10} {:>9} {:>9} {:>8} {:>7} {:>9.2f} {:>8.2f}  {}\n", c.name,
+                     c.frames_read, c.expected_frames, det, coast, c.frame_queue.dropped,
+                     c.tracker.tracks_started, c.source_busy_s, c.tracker_busy_s,
+                     c.error.empty() ? "ok" : c.error);
+  }
+  const auto& f = p.fusion_stats;
+  s += fmt::format(
+      "fusion: {} measurements, {} accepted, {} gated, {} resets, {} segments; {} filtered, {} "
+      "smoothed states; busy {:.2f} s{}\n",
+      f.measurements, f.accepted, f.gated, f.resets, f.segments, p.filtered.size(),
+      p.smoothed.size(), p.fusion_busy_s,
+      p.fusion_error.empty() ? "" : "; ERROR " + p.fusion_error);
+  s += fmt::format("raw triangulation: {} rows, {} points, {} monocular, {} inconsistent\n",
+                   r.raw.summary.rows, r.raw.summary.points, r.raw.summary.monocular,
+                   r.raw.summary.inconsistent);
+  std::int64_t frames = 0;
+  for (const auto& c : p.cameras) frames += c.frames_read;
+  s += fmt::format("wall {:.2f} s, {:.0f} frames/s over all cameras\n", p.wall_s,
+                   p.wall_s > 0 ? frames / p.wall_s : 0.0);
+  return s;
+}
+
+}  // namespace deptrack::pipeline

@@ -1,0 +1,213 @@
+// The threaded pipeline with in-memory sources that draw a departing
+// aircraft (a dark disc of the size its span subtends) into two nominal
+// KOKC cameras' frames: every frame is tracked, outputs arrive in time
+// order, the 3-D track follows the truth, and a broken stream ends that
+// camera cleanly without losing what was tracked.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+#include "deptrack/core/error.hpp"
+#include "deptrack/pipeline/pipeline.hpp"
+#include "deptrack/plan/plan.hpp"
+#include "deptrack/sim/flight.hpp"
+#include "deptrack/site/site.hpp"
+#include "support/support.hpp"
+
+namespace deptrack::pipeline {
+namespace {
+
+constexpr double kRateHz = 15.0;
+constexpr double kSpanM = 35.0;
+
+struct World {
+  site::Site site = site::LoadSite(test::RepoPath("config/kokc_17r.toml"));
+  camera::Pinhole master = plan::MakeNominalCamera(site, "master");
+  camera::Pinhole remote = plan::MakeNominalCamera(site, "remote");
+  camera::ImageSize image = plan::NominalImageSize(site, "master");
+  std::vector<sim::StateEnu> states;
+  TimeNs t_begin = 0;  // first frame: airborne and in both images
+  World() {
+    sim::DepartureOptions o;
+    o.t0 = FromSeconds(1.7e9);
+    o.rate_hz = 60;
+    o.duration_s = 90;
+    o.rotate_speed_mps = 70;
+    o.climb_speed_mps = 80;
+    o.climb_gradient = 0.06;
+    o.jitter_accel_mps2 = 0.05;
+    states = sim::SimulateDeparture(site.Runway(), o);
+    for (const auto& s : states) {
+      const auto a = master.Project(s.p_enu_m), b = remote.Project(s.p_enu_m);
+      if (site.Runway().FromEnu(s.p_enu_m).along_m > 600 && a && b && image.Contains(*a) &&
+          image.Contains(*b)) {
+        t_begin = s.t;
+        break;
+      }
+    }
+  }
+};
+
+const World& TheWorld() {
+  static const World w;
+  return w;
+}
+
+// Frames of one camera: bright noisy sky, the aircraft a dark disc.
+class DrawnSource final : public video::FrameSource {
+ public:
+  DrawnSource(const camera::Pinhole& cam, camera::ImageSize size, TimeNs phase, int frames,
+              int fail_after = -1)
+      : cam_(cam), size_(size), phase_(phase), frames_(frames), fail_after_(fail_after) {}
+  std::optional<video::Frame> Next() override {
+    if (next_ == fail_after_) throw InputError("drawn: the cable was cut");
+    if (next_ >= frames_) return std::nullopt;
+    const auto& w = TheWorld();
+    video::Frame f;
+    f.index = next_;
+    f.utc = w.t_begin + phase_ + FromSeconds(next_ / kRateHz);
+    f.plane = cv::Mat(size_.height, size_.width, CV_8UC1, cv::Scalar(200));
+    cv::Mat noise(f.plane.size(), CV_8UC1);
+    cv::randn(noise, 0, 2);
+    f.plane += noise;
+    const auto s = sim::InterpolateState(w.states, f.utc);
+    if (const auto px = cam_.Project(s.p_enu_m)) {
+      const double range = (s.p_enu_m - cam_.Center()).norm();
+      // A disc a third of the span across: about the silhouette's area.
+      const double r_px = kSpanM / 6 / range * cam_.params().focal_px;
+      constexpr int kShift = 4;
+      cv::circle(f.plane, {static_cast<int>(px->x() * 16 + 8), static_cast<int>(px->y() * 16 + 8)},
+                 static_cast<int>(std::max(1.5, r_px) * 16), cv::Scalar(60), cv::FILLED,
+                 cv::LINE_AA, kShift);
+    }
+    ++next_;
+    return f;
+  }
+  camera::ImageSize size() const override { return size_; }
+  std::int64_t expected_frames() const override { return frames_; }
+  TimeBase time_base() const override { return TimeBase::kUnixEpoch; }
+  std::string description() const override { return "drawn"; }
+
+ private:
+  const camera::Pinhole& cam_;
+  camera::ImageSize size_;
+  TimeNs phase_;
+  int frames_;
+  int fail_after_;
+  int next_ = 0;
+};
+
+// Records what the writer stage delivers, checking the time order as it goes.
+class RecordingSink final : public Sink {
+ public:
+  explicit RecordingSink(std::vector<double> offsets_s) : offsets_s_(std::move(offsets_s)) {}
+  void OnObservation(int camera, const io::Observation2d& obs) override {
+    const TimeNs t = obs.t + FromSeconds(offsets_s_[camera]);
+    if (t < last_) ++out_of_order;
+    last_ = t;
+    ++observations;
+  }
+  void OnState(const fusion::FusedState&) override { ++states; }
+  int observations = 0, states = 0, out_of_order = 0;
+
+ private:
+  std::vector<double> offsets_s_;
+  TimeNs last_ = std::numeric_limits<TimeNs>::min();
+};
+
+std::vector<CameraStream> Streams(int frames, int master_fail_after = -1) {
+  const auto& w = TheWorld();
+  std::vector<CameraStream> s(2);
+  s[0].name = "master";
+  s[0].camera = &w.master;
+  s[0].source = std::make_unique<DrawnSource>(w.master, w.image, 0, frames, master_fail_after);
+  // The remote camera's frames are exposed 23 ms later, and its clock runs
+  // 0.1 s behind (stamp + 0.1 s = GPS): the pipeline must merge on GPS time.
+  s[1].name = "remote";
+  s[1].camera = &w.remote;
+  s[1].clock_offset_s = 0.1;
+  s[1].source = std::make_unique<DrawnSource>(w.remote, w.image, FromSeconds(0.023 - 0.1), frames);
+  return s;
+}
+
+TEST(Pipeline, TracksEveryFrameInTimeOrderAndFollowsTheTruth) {
+  constexpr int kFrames = 150;  // 10 s
+  RecordingSink sink({0.0, 0.1});
+  PipelineOptions opts;
+  opts.frame_queue_capacity = 4;  // small: the stages must really wait for each other
+  const auto r = RunPipeline(Streams(kFrames), opts, &sink);
+  ASSERT_TRUE(r.ok()) << r.cameras[0].error << r.cameras[1].error << r.fusion_error;
+  for (const auto& c : r.cameras) {
+    EXPECT_EQ(c.frames_read, kFrames) << c.name;
+    EXPECT_EQ(c.tracker.frames, kFrames) << c.name;
+    EXPECT_EQ(c.frame_queue.dropped, 0) << c.name;
+    EXPECT_LE(c.frame_queue.high_water, 4u);
+  }
+  EXPECT_EQ(sink.out_of_order, 0);
+  EXPECT_EQ(static_cast<size_t>(sink.observations), r.tracks[0].obs.size() + r.tracks[1].obs.size());
+  EXPECT_GT(r.tracks[0].obs.size(), kFrames * 8u / 10);
+  EXPECT_GT(r.tracks[1].obs.size(), kFrames * 8u / 10);
+  ASSERT_GT(r.filtered.size(), static_cast<size_t>(kFrames));
+  EXPECT_EQ(r.smoothed.size(), r.filtered.size());
+  EXPECT_EQ(static_cast<size_t>(sink.states), r.filtered.size());
+  // The disc's centre is the projected position: the smoothed track must be
+  // close to the truth (a few metres at 1-2 km for pixel-level centroids).
+  double worst = 0;
+  for (size_t i = r.smoothed.size() / 10; i < r.smoothed.size(); ++i) {
+    const auto& s = r.smoothed[i];
+    const auto truth = sim::InterpolateState(TheWorld().states, s.t);
+    worst = std::max(worst, (s.p_enu_m - truth.p_enu_m).norm());
+  }
+  EXPECT_LT(worst, 30.0);
+}
+
+TEST(Pipeline, ABrokenStreamEndsItsCameraAndKeepsWhatWasTracked) {
+  RecordingSink sink({0.0, 0.1});
+  const auto r = RunPipeline(Streams(120, /*master_fail_after=*/40), {}, &sink);
+  EXPECT_FALSE(r.ok());
+  EXPECT_NE(r.cameras[0].error.find("the cable was cut"), std::string::npos);
+  EXPECT_EQ(r.cameras[0].frames_read, 40);
+  EXPECT_TRUE(r.cameras[1].error.empty());
+  EXPECT_EQ(r.cameras[1].frames_read, 120);  // the other camera is not cut short
+  EXPECT_GT(r.tracks[0].obs.size(), 20u);
+  EXPECT_GT(r.tracks[1].obs.size(), 90u);
+}
+
+TEST(Pipeline, AFrameOfTheWrongSizeStopsThatCameraWithoutADeadlock) {
+  const auto& w = TheWorld();
+  auto streams = Streams(200);
+  // The source claims 320x240 but delivers 640x480: the tracker refuses.
+  streams[0].source = std::make_unique<DrawnSource>(w.master, camera::ImageSize{640, 480}, 0, 200);
+  struct Lying final : video::FrameSource {
+    std::unique_ptr<video::FrameSource> inner;
+    std::optional<video::Frame> Next() override { return inner->Next(); }
+    camera::ImageSize size() const override { return {320, 240}; }
+    std::int64_t expected_frames() const override { return inner->expected_frames(); }
+    TimeBase time_base() const override { return TimeBase::kUnixEpoch; }
+    std::string description() const override { return "lying"; }
+  };
+  auto lying = std::make_unique<Lying>();
+  lying->inner = std::move(streams[0].source);
+  streams[0].source = std::move(lying);
+  PipelineOptions opts;
+  opts.frame_queue_capacity = 2;
+  const auto r = RunPipeline(std::move(streams), opts, nullptr);
+  EXPECT_FALSE(r.cameras[0].error.empty());
+  EXPECT_LT(r.cameras[0].frames_read, 200);  // the source was told to stop
+  EXPECT_EQ(r.cameras[1].frames_read, 200);
+}
+
+TEST(Pipeline, InvalidOptionsAndMissingPartsAreConfigErrors) {
+  PipelineOptions bad;
+  bad.frame_queue_capacity = 0;
+  EXPECT_THROW(RunPipeline(Streams(5), bad, nullptr), ConfigError);
+  auto streams = Streams(5);
+  streams[1].camera = nullptr;
+  EXPECT_THROW(RunPipeline(std::move(streams), {}, nullptr), ConfigError);
+  EXPECT_THROW(RunPipeline({}, {}, nullptr), ConfigError);
+}
+
+}  // namespace
+}  // namespace deptrack::pipeline

@@ -1,0 +1,100 @@
+// The pipeline's bounded SPSC queue: both overflow policies, with a real
+// producer thread and a real consumer thread.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <thread>
+#include <vector>
+
+#include "deptrack/pipeline/queue.hpp"
+
+namespace deptrack::pipeline {
+namespace {
+
+TEST(BoundedQueue, BlockNeverDropsAndDeliversInOrderThenEnds) {
+  BoundedQueue<int> q(4, OverflowPolicy::kBlock);
+  constexpr int kN = 20000;
+  std::thread producer([&] {
+    for (int i = 0; i < kN; ++i) EXPECT_TRUE(q.Push(i));
+    q.Close();
+  });
+  std::vector<int> got;
+  while (auto v = q.Pop()) {
+    got.push_back(*v);
+    if (got.size() % 1000 == 0) std::this_thread::yield();  // a consumer slower at times
+  }
+  producer.join();
+  ASSERT_EQ(got.size(), static_cast<size_t>(kN));
+  for (int i = 0; i < kN; ++i) ASSERT_EQ(got[i], i);
+  const auto c = q.counters();
+  EXPECT_EQ(c.pushed, kN);
+  EXPECT_EQ(c.popped, kN);
+  EXPECT_EQ(c.dropped, 0);
+  EXPECT_LE(c.high_water, 4u);
+  EXPECT_FALSE(q.Pop().has_value());  // stays ended
+}
+
+TEST(BoundedQueue, DropOldestKeepsTheNewestAndCountsEveryDrop) {
+  BoundedQueue<int> q(4, OverflowPolicy::kDropOldest);
+  // A stalled consumer: the producer never waits; beyond twice the capacity
+  // new items are dropped. Only the end marker waits for room.
+  std::atomic<bool> pushed_all{false};
+  int accepted = 0;
+  std::thread producer([&] {
+    for (int i = 0; i < 100; ++i) accepted += q.Push(i);
+    pushed_all = true;
+    q.Close();
+  });
+  while (!pushed_all) std::this_thread::yield();
+  // The consumer wakes up and skips to the `capacity` most recent it holds.
+  std::vector<int> got;
+  while (auto v = q.Pop()) got.push_back(*v);
+  producer.join();
+  EXPECT_EQ(accepted, 8);
+  EXPECT_EQ(got, (std::vector<int>{4, 5, 6, 7}));
+  const auto c = q.counters();
+  EXPECT_EQ(c.pushed, 100);
+  EXPECT_EQ(c.popped, 4);
+  EXPECT_EQ(c.dropped, 96);  // 92 refused at the door + 4 oldest discarded
+  EXPECT_EQ(c.pushed, c.popped + c.dropped);
+}
+
+TEST(BoundedQueue, DropOldestWithAFastConsumerDropsNothing) {
+  BoundedQueue<int> q(8, OverflowPolicy::kDropOldest);
+  std::atomic<bool> go{false};
+  std::thread consumer([&] {
+    go = true;
+    int expect = 0;
+    while (auto v = q.Pop()) EXPECT_EQ(*v, expect++);
+  });
+  while (!go) std::this_thread::yield();
+  for (int i = 0; i < 50; ++i) {
+    q.Push(i);
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
+  q.Close();
+  consumer.join();
+  EXPECT_EQ(q.counters().dropped, 0);
+  EXPECT_EQ(q.counters().popped, 50);
+}
+
+TEST(BoundedQueue, PopForTellsATimeoutFromTheEnd) {
+  BoundedQueue<int> q(2, OverflowPolicy::kBlock);
+  bool timed_out = false;
+  EXPECT_FALSE(q.PopFor(std::chrono::milliseconds(5), timed_out).has_value());
+  EXPECT_TRUE(timed_out);
+  q.Push(7);
+  q.Close();
+  auto v = q.PopFor(std::chrono::milliseconds(5), timed_out);
+  ASSERT_TRUE(v.has_value());
+  EXPECT_EQ(*v, 7);
+  EXPECT_FALSE(q.PopFor(std::chrono::milliseconds(5), timed_out).has_value());
+  EXPECT_FALSE(timed_out);
+}
+
+TEST(BoundedQueue, ZeroCapacityIsRefused) {
+  EXPECT_THROW(BoundedQueue<int>(0, OverflowPolicy::kBlock), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace deptrack::pipeline
