@@ -311,6 +311,9 @@ TEST_F(RenderTest, SecondAircraftIsDrawnButNotInTheTruth) {
   sim::FrameTruth truth;
   const cv::Mat img = Render(none, o, &truth);
   EXPECT_FALSE(truth.visible);
+  ASSERT_TRUE(truth.second_visible);
+  const Eigen::Vector2d mid_px = *camera_.Project(s.pose->p_enu_m + 0.5 * s.pose->v_enu_mps);
+  EXPECT_LT((truth.second_centroid_px - mid_px).norm(), 10.0);
   EXPECT_GT(cv::norm(img, Background(Clean()), cv::NORM_INF), 50.0);
   none.t = 2 * kNsPerSecond;  // after its track ends: gone
   EXPECT_EQ(cv::norm(Render(none, o), Background(Clean()), cv::NORM_INF), 0.0);

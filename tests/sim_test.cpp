@@ -3,7 +3,12 @@
 
 #include <cmath>
 
+#include "deptrack/core/error.hpp"
 #include "deptrack/sim/flight.hpp"
+#include "deptrack/sim/scenario.hpp"
+#include "deptrack/site/site.hpp"
+#include "deptrack/video/stamps.hpp"
+#include "support/support.hpp"
 
 namespace deptrack {
 namespace {
@@ -164,6 +169,136 @@ TEST(Truth, SampledAtTheGpsRateInLla) {
   const auto& s = truth.samples[300];
   const Eigen::Vector3d back = frame.EnuFromLla(s.lla);
   EXPECT_LT((back - sim::InterpolateState(track, s.t).p_enu_m).norm(), 1e-6);
+}
+
+// The validation departure variants of the KOKC scenario.
+class DepartureVariants : public ::testing::Test {
+ protected:
+  DepartureVariants() : site_(site::LoadSite(testing::RepoPath("config/kokc_17r.toml"))) {}
+  sim::Scenario Make(const std::string& kind) const {
+    sim::ScenarioOptions o;
+    o.departure = kind;
+    return sim::MakeScenario(site_, o);
+  }
+  site::Site site_;
+};
+
+double MaxSpeed(const std::vector<sim::StateEnu>& states) {
+  double v = 0;
+  for (const auto& s : states) v = std::max(v, s.v_enu_mps.norm());
+  return v;
+}
+
+TEST_F(DepartureVariants, DefaultIsTheDepartureTheDataSetAlwaysHad) {
+  const auto a = Make("default");
+  const auto b = sim::MakeScenario(site_, sim::ScenarioOptions{});
+  ASSERT_EQ(a.departure.states.size(), b.departure.states.size());
+  EXPECT_EQ(a.departure.states.back().p_enu_m, b.departure.states.back().p_enu_m);
+  EXPECT_EQ(a.departure_aircraft.name, "737");
+  // The calibration flights do not depend on the departure chosen.
+  const auto hard = Make("hard");
+  for (size_t i = 0; i < a.calibration_flights.size(); ++i)
+    EXPECT_EQ(a.calibration_flights[i].states.back().p_enu_m,
+              hard.calibration_flights[i].states.back().p_enu_m);
+  for (const auto& r : a.departure_render) {
+    EXPECT_FALSE(r.clouds || r.illumination_step || r.bird_count > 0 || r.shake_sigma_px > 0);
+    EXPECT_TRUE(r.second_track.empty() && r.occluder_px.empty());
+  }
+}
+
+TEST_F(DepartureVariants, SenecaIsSlowerAndClimbsLess) {
+  const auto jet = Make("default"), twin = Make("seneca");
+  EXPECT_EQ(twin.departure_aircraft.name, "seneca");
+  EXPECT_LT(MaxSpeed(twin.departure.states), 0.7 * MaxSpeed(jet.departure.states));
+  const auto runway = site_.Runway();
+  const auto h = [&](const sim::Scenario& s) {
+    return runway.FromEnu(s.departure.states.back().p_enu_m).height_m;
+  };
+  EXPECT_LT(h(twin), h(jet));
+}
+
+TEST_F(DepartureVariants, TurnStartsWhereTheCamerasSeeIt) {
+  const auto sc = Make("turn");
+  EXPECT_EQ(sc.departure_aircraft.name, "747");
+  const auto& st = sc.departure.states;
+  auto heading = [](const sim::StateEnu& s) {
+    return std::atan2(s.v_enu_mps.x(), s.v_enu_mps.y()) * 180 / M_PI;
+  };
+  EXPECT_NEAR(std::remainder(heading(st.back()) - heading(st[st.size() / 4]), 360.0), 35.0,
+              2.0);  // right
+  // First instant the heading has changed by 2°: some camera reports the
+  // aircraft then.
+  TimeNs turning = 0;
+  const double h0 = heading(st[st.size() / 4]);
+  for (const auto& s : st)
+    if (s.v_enu_mps.norm() > 10 && std::abs(std::remainder(heading(s) - h0, 360.0)) > 2) {
+      turning = s.t;
+      break;
+    }
+  ASSERT_GT(turning, 0);
+  bool seen = false;
+  for (const auto& track : sc.departure.tracks)
+    for (const auto& o : track.obs) seen = seen || std::abs(o.t - turning) < kNsPerSecond;
+  EXPECT_TRUE(seen);
+}
+
+TEST_F(DepartureVariants, HardSwitchesOnEveryHardCase) {
+  const auto sc = Make("hard");
+  ASSERT_EQ(sc.departure_render.size(), site_.cameras.size());
+  for (const auto& r : sc.departure_render) {
+    EXPECT_TRUE(r.clouds);
+    EXPECT_TRUE(r.illumination_step);
+    EXPECT_GT(r.bird_count, 0);
+    EXPECT_GT(r.shake_sigma_px, 0);
+    EXPECT_EQ(r.occluder_px.size(), 4u);
+    ASSERT_FALSE(r.second_track.empty());
+    // The second aircraft lands on a runway ~350 m to the left.
+    const auto touchdown = site_.Runway().FromEnu(r.second_track.back().p_enu_m);
+    EXPECT_NEAR(touchdown.cross_m, -350.0, 20.0);
+    EXPECT_LT(r.second_track.back().v_enu_mps.norm(), 1.0);  // stopped
+  }
+}
+
+TEST_F(DepartureVariants, UnknownDepartureIsAConfigError) {
+  sim::ScenarioOptions o;
+  o.departure = "loop";
+  try {
+    sim::MakeScenario(site_, o);
+    ADD_FAILURE();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("default, seneca, turn, hard"), std::string::npos);
+  }
+}
+
+TEST_F(DepartureVariants, VideosSidecarsAndTheVideoRateTruth) {
+  testing::TempDir dir;
+  sim::ScenarioOptions o;
+  const auto sc = sim::MakeScenario(site_, o);
+  sim::DepartureVideoOptions v;
+  v.max_seconds = 0.5;
+  const auto out = sim::WriteDepartureVideos(dir.path().string(), sc, site_, o, v);
+  ASSERT_EQ(out.videos.size(), site_.cameras.size());
+  for (size_t c = 0; c < site_.cameras.size(); ++c) {
+    const auto& video = out.videos[c];
+    EXPECT_EQ(video.video_path,
+              (dir.path() / ("departure_" + site_.cameras[c].name + ".avi")).string());
+    const auto stamps = video::ReadFrameStamps(video.stamps_path);
+    ASSERT_EQ(stamps.value.size(), 8u);  // 0.5 s at 15 Hz
+    // Frame 0 at brake release plus the camera's phase, minus the clock offset.
+    EXPECT_EQ(stamps.value[0].utc, sc.departure.states.front().t +
+                                       FromSeconds(0.017 * static_cast<double>(c)) -
+                                       FromSeconds(o.clock_offset_s));
+  }
+  const auto truth = io::ReadTruthCsv(out.truth_path, std::nullopt);
+  EXPECT_TRUE(truth.rejected.empty());
+  ASSERT_EQ(truth.value.samples.size(), 8u);
+  const auto frame = site_.Frame();
+  for (const auto& s : truth.value.samples) {
+    const Eigen::Vector3d p = sim::InterpolateState(sc.departure.states, s.t).p_enu_m;
+    EXPECT_LT((frame.EnuFromLla(s.lla) - p).norm(), 1e-3);
+  }
+  EXPECT_NE(testing::ReadFile(out.truth_path).find("utc,lat_deg,lon_deg,h_ellipsoid_m,e_m,n_m,u_m"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -13,6 +13,8 @@ struct Options {
   std::string site = std::string(DEPTRACK_SOURCE_DIR) + "/config/kokc_17r.toml";
   std::string out = "out/sim";
   sim::ScenarioOptions scenario;
+  bool video = false;
+  sim::DepartureVideoOptions video_options;
 };
 
 int Run(const Options& o) {
@@ -29,6 +31,25 @@ int Run(const Options& o) {
   for (const auto& f : scenario.calibration_flights) fmt::print("{}\n", describe(f));
   fmt::print("{}\n", describe(scenario.departure));
   fmt::print("wrote {} files to {}/\n", files.size(), o.out);
+  if (o.video) {
+    fmt::print("rendering the {} departure ({}) for every camera, codec {}...\n",
+               o.scenario.departure, scenario.departure_aircraft.name, o.video_options.codec);
+    const auto videos =
+        sim::WriteDepartureVideos(o.out, scenario, site, o.scenario, o.video_options);
+    for (const auto& v : videos.videos) {
+      size_t visible = 0, second = 0;
+      for (const auto& t : v.truth) {
+        visible += t.visible ? 1 : 0;
+        second += t.second_visible ? 1 : 0;
+      }
+      fmt::print(
+          "  {}: {} frames ({} with the aircraft in view), {:.2f} ms/frame rendering, "
+          "{:.2f} ms/frame with encoding\n",
+          v.video_path, v.frames.size(), visible, v.render_ms_per_frame, v.total_ms_per_frame);
+      if (second > 0) fmt::print("    a second aircraft is in view in {} frames\n", second);
+    }
+    fmt::print("  truth at the video rate: {}\n", videos.truth_path);
+  }
   return kExitOk;
 }
 
@@ -50,6 +71,24 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--outliers", o->scenario.outlier_fraction,
                      "fraction of detections with a gross error")
           ->capture_default_str();
+      sub.add_option("--departure", o->scenario.departure,
+                     "validation departure: default (737), seneca, turn (747 turning), hard "
+                     "(737 with clouds, illumination step, birds, shake, a second aircraft, "
+                     "a pole)")
+          ->capture_default_str()
+          ->check(CLI::IsMember(sim::KnownDepartures()));
+      sub.add_flag("--video", o->video,
+                   "also render each camera's departure video: <out>/departure_<camera>.avi "
+                   "(.mp4 for h264) with its .stamps.csv sidecar, and "
+                   "<out>/departure_truth_video.csv");
+      sub.add_option("--codec", o->video_options.codec, "video codec: mjpg (.avi) or h264 (.mp4)")
+          ->capture_default_str()
+          ->check(CLI::IsMember({"mjpg", "h264"}));
+      sub.add_option("--video-seconds", o->video_options.max_seconds,
+                     "render at most this many seconds from brake release (0 = until the "
+                     "aircraft is 8 km away)")
+          ->capture_default_str()
+          ->check(CLI::NonNegativeNumber);
       return [o] { return Run(*o); };
     });
 

@@ -432,7 +432,12 @@ RenderedFrame SceneRenderer::Render(const SceneState& state, std::mt19937_64& rn
     AircraftPose pose{s.p_enu_m, s.v_enu_mps, Eigen::Vector3d::UnitY()};
     if ((s.p_enu_m - camera_.Center()).norm() < o_.max_range_m) {
       const auto polys = ProjectAircraft(camera_, size_, second_body_, pose, axis, nullptr);
-      Blend(img, Rasterize(polys, {}, size_, o_.subsamples), o_.aircraft_bgr);
+      const Coverage c = Rasterize(polys, occluders, size_, o_.subsamples);
+      if (!c.empty()) Blend(img, c, o_.aircraft_bgr);
+      if (c.area > 1e-9) {
+        out.truth.second_visible = true;
+        out.truth.second_centroid_px = {c.mx / c.area, c.my / c.area};
+      }
     }
   }
   if (state.pose) {
@@ -479,6 +484,7 @@ RenderedFrame SceneRenderer::Render(const SceneState& state, std::mt19937_64& rn
     out.truth.shake_px = {dx, dy};
     if (out.truth.visible) out.truth.centroid_px += out.truth.shake_px;
     if (out.truth.reference_px) *out.truth.reference_px += out.truth.shake_px;
+    if (out.truth.second_visible) out.truth.second_centroid_px += out.truth.shake_px;
   }
   if (o_.noise_sigma_gray > 0) {
     // A window of the noise table at a random offset: independent of the

@@ -2,7 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <random>
 
 #include "deptrack/core/error.hpp"
@@ -34,6 +36,45 @@ constexpr FlightShape kCalibrationFlights[] = {
     {"calib3", 1.6, 40.0, 45.0, 0.055, 100.0, 15.0, 25.0, false},
 };
 constexpr FlightShape kDeparture = {"departure", 1.9, 72.0, 80.0, 0.07, 122.0, -15.0, 3.0, true};
+// The other validation departures (ScenarioOptions::departure).
+constexpr FlightShape kSenecaDeparture = {"departure", 1.6, 40.0, 45.0, 0.05, 1e9, 0.0, 0.0, false};
+constexpr FlightShape kTurnDeparture = {"departure", 1.7, 80.0, 85.0, 0.055, 80.0, 35.0, 0.0, true};
+constexpr FlightShape kHardDeparture = {"departure", 1.9, 72.0, 80.0, 0.07, 1e9, 0.0, 3.0, true};
+constexpr double kParallelRunwayOffsetM = -350.0;  // left of the departure direction
+
+// A landing on the parallel runway: a departure flown backwards in time
+// (a 3° approach, touch-down, and a roll that slows down), timed so that it
+// is on final while the departure climbs out.
+std::vector<StateEnu> ParallelLanding(const geo::RunwayFrame& runway, TimeNs t0,
+                                      std::uint64_t seed) {
+  DepartureOptions d;
+  d.rate_hz = 10.0;
+  d.duration_s = 150.0;
+  d.roll_accel_mps2 = 2.0;
+  d.rotate_speed_mps = 68.0;
+  d.climb_speed_mps = 72.0;
+  d.climb_gradient = 0.0524;  // tan 3°
+  d.lateral_offset_m = kParallelRunwayOffsetM;
+  d.seed = seed;
+  const auto fwd = SimulateDeparture(runway, d);
+  std::vector<StateEnu> out;
+  out.reserve(fwd.size());
+  const TimeNs end = fwd.back().t;
+  for (auto it = fwd.rbegin(); it != fwd.rend(); ++it) {
+    StateEnu s = *it;
+    s.t = t0 + (end - it->t);
+    s.v_enu_mps = -it->v_enu_mps;
+    out.push_back(s);
+  }
+  return out;
+}
+
+const FlightShape& DepartureShape(const std::string& kind) {
+  if (kind == "seneca") return kSenecaDeparture;
+  if (kind == "turn") return kTurnDeparture;
+  if (kind == "hard") return kHardDeparture;
+  return kDeparture;
+}
 
 }  // namespace
 
@@ -44,8 +85,13 @@ std::string ScenarioOptions::Validate() const {
   if (!(outlier_fraction >= 0 && outlier_fraction < 0.5))
     return "outlier_fraction must be in [0, 0.5)";
   if (!(span_m > 0) || !(jet_span_m > 0)) return "span_m and jet_span_m must be > 0";
+  const auto known = KnownDepartures();
+  if (std::find(known.begin(), known.end(), departure) == known.end())
+    return fmt::format("departure '{}' is not one of {}", departure, fmt::join(known, ", "));
   return "";
 }
+
+std::vector<std::string> KnownDepartures() { return {"default", "seneca", "turn", "hard"}; }
 
 Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
   if (const auto msg = o.Validate(); !msg.empty()) throw ConfigError("simulate: " + msg);
@@ -78,7 +124,7 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
   }
   const auto runway = site.Runway();
   const auto frame = site.Frame();
-  auto fly = [&](const FlightShape& shape, int index) {
+  auto fly = [&](const FlightShape& shape, int index, double span_m) {
     SimulatedFlight f;
     f.name = shape.name;
     DepartureOptions d;
@@ -102,7 +148,7 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
       obs.pixel_sigma_px = o.pixel_sigma_px;
       obs.clock_offset_s = o.clock_offset_s;
       obs.outlier_fraction = o.outlier_fraction;
-      obs.span_m = shape.jet ? o.jet_span_m : o.span_m;
+      obs.span_m = span_m;
       obs.seed = d.seed * 10 + c;
       const auto& install = site.cameras[c];
       f.tracks.push_back(ObserveTrack(cams[c], {install.image_width, install.image_height},
@@ -113,8 +159,48 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
   };
   int index = 0;
   for (const auto& shape : kCalibrationFlights)
-    sc.calibration_flights.push_back(fly(shape, index++));
-  sc.departure = fly(kDeparture, index);
+    sc.calibration_flights.push_back(fly(shape, index++, o.span_m));
+  const FlightShape& dep = DepartureShape(o.departure);
+  sc.departure_aircraft = AircraftByName(o.departure == "default" || o.departure == "hard"
+                                             ? "737"
+                                             : (o.departure == "seneca" ? "seneca" : "747"));
+  // The default departure keeps the span it always had (other results
+  // depend on it); the others take their type's.
+  const double dep_span_m =
+      o.departure == "default"
+          ? o.jet_span_m
+          : (o.departure == "seneca" ? o.span_m : sc.departure_aircraft.span_m);
+  sc.departure = fly(dep, index, dep_span_m);
+
+  for (size_t c = 0; c < cams.size(); ++c) {
+    RenderOptions r;
+    r.scene_seed = o.seed * 100 + c;
+    if (o.departure == "hard") {
+      r.clouds = true;
+      r.illumination_step = true;
+      r.illumination_step_time_s = 45.0;  // while the aircraft climbs out
+      r.bird_count = 4;
+      r.shake_sigma_px = 1.5;
+      r.second_track = ParallelLanding(runway, sc.departure.states.front().t + FromSeconds(5.0),
+                                       o.seed * 1000 + 77);
+      r.second_aircraft = AircraftByName("737");
+      // A pole in front of the camera where the path is 1.5 km out: a
+      // vertical bar 6 px wide from the image bottom to 40 px above it.
+      const auto& install = site.cameras[c];
+      const camera::ImageSize size{install.image_width, install.image_height};
+      for (const auto& st : sc.departure.states) {
+        if ((st.p_enu_m - cams[c].Center()).norm() < 1500.0) continue;
+        const auto px = cams[c].Project(st.p_enu_m);
+        if (px && size.Contains(*px)) {
+          const double u = px->x(), top = px->y() - 40.0;
+          r.occluder_px = {
+              {u - 3, top}, {u + 3, top}, {u + 3, size.height + 1.0}, {u - 3, size.height + 1.0}};
+        }
+        break;
+      }
+    }
+    sc.departure_render.push_back(std::move(r));
+  }
   return sc;
 }
 
@@ -142,6 +228,76 @@ std::vector<std::string> WriteScenario(const std::string& dir, const Scenario& s
   for (const auto& f : sc.calibration_flights) write_flight(f);
   write_flight(sc.departure);
   return written;
+}
+
+DepartureVideos WriteDepartureVideos(const std::string& dir, const Scenario& sc,
+                                     const site::Site& site, const ScenarioOptions& o,
+                                     const DepartureVideoOptions& v) {
+  if (sc.departure.states.empty()) throw ConfigError("simulate: the departure has no states");
+  if (sc.true_cameras.size() != site.cameras.size() ||
+      sc.departure_render.size() != site.cameras.size())
+    throw ConfigError("simulate: the scenario was made for another site");
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) throw InputError(dir + ": cannot create directory: " + ec.message());
+  const auto& states = sc.departure.states;
+  // Midpoint of the cameras: the range limit is measured from there.
+  Eigen::Vector3d mid = Eigen::Vector3d::Zero();
+  std::vector<camera::Pinhole> cams;
+  for (const auto& cal : sc.true_cameras) {
+    cams.emplace_back(*cal.pinhole);
+    mid += cams.back().Center() / static_cast<double>(sc.true_cameras.size());
+  }
+  // Until the aircraft is max_range_m away, once it has been nearer.
+  TimeNs end = states.back().t;
+  bool near = false;
+  for (const auto& s : states) {
+    const double r = (s.p_enu_m - mid).norm();
+    near = near || r < v.max_range_m;
+    if (near && r > v.max_range_m) {
+      end = s.t;
+      break;
+    }
+  }
+  DepartureVideos out;
+  const std::string ext = v.codec == "h264" ? "mp4" : "avi";
+  for (size_t c = 0; c < cams.size(); ++c) {
+    const auto& install = site.cameras[c];
+    VideoOptions vo;
+    vo.frame_rate_hz = o.frame_rate_hz;
+    // Each camera at its own phase, as the simulated 2-D tracks.
+    vo.first_frame_t = states.front().t + FromSeconds(0.017 * static_cast<double>(c));
+    vo.duration_s = ToSeconds(end - vo.first_frame_t);
+    if (v.max_seconds > 0) vo.duration_s = std::min(vo.duration_s, v.max_seconds);
+    vo.clock_offset_s = o.clock_offset_s;
+    vo.codec = v.codec;
+    vo.jpeg_quality = v.jpeg_quality;
+    vo.render = sc.departure_render[c];
+    vo.seed = o.seed * 31 + c;
+    const auto path = fmt::format("{}/departure_{}.{}", dir, install.name, ext);
+    out.videos.push_back(RenderVideo(cams[c], {install.image_width, install.image_height}, states,
+                                     sc.departure_aircraft, vo, path));
+    out.written.push_back(out.videos.back().video_path);
+    out.written.push_back(out.videos.back().stamps_path);
+  }
+  // The truth at the first camera's frame times (GPS time, not stamps).
+  out.truth_path = dir + "/departure_truth_video.csv";
+  std::ofstream f(out.truth_path);
+  if (!f) throw InputError(out.truth_path + ": cannot open for writing");
+  f << "utc,lat_deg,lon_deg,h_ellipsoid_m,e_m,n_m,u_m\n";
+  const auto frame = site.Frame();
+  const TimeNs offset = FromSeconds(o.clock_offset_s);
+  for (const auto& stamp : out.videos.front().frames) {
+    const TimeNs t = stamp.utc + offset;
+    const Eigen::Vector3d p = InterpolateState(states, t).p_enu_m;
+    const auto lla = frame.LlaFromEnu(p);
+    f << fmt::format("{},{:.10f},{:.10f},{:.4f},{:.4f},{:.4f},{:.4f}\n",
+                     FormatUtc(t, TimeBase::kUnixEpoch), lla.lat_deg, lla.lon_deg,
+                     lla.h_ellipsoid_m, p.x(), p.y(), p.z());
+  }
+  if (!f) throw InputError(out.truth_path + ": write failed");
+  out.written.push_back(out.truth_path);
+  return out;
 }
 
 }  // namespace deptrack::sim

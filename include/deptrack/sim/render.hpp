@@ -96,6 +96,9 @@ struct FrameTruth {
   std::optional<Eigen::Vector2d> reference_px;  // projection of the trajectory point
   Eigen::Vector2d shake_px{0, 0};               // image translation applied this frame
   double range_m = 0.0;                         // camera → aircraft
+  // The second aircraft (a distractor), when one is drawn in this frame.
+  bool second_visible = false;
+  Eigen::Vector2d second_centroid_px{0, 0};
 };
 
 struct RenderedFrame {

@@ -9,7 +9,9 @@
 #include <vector>
 
 #include "deptrack/camera/calibration_file.hpp"
+#include "deptrack/sim/aircraft.hpp"
 #include "deptrack/sim/flight.hpp"
+#include "deptrack/sim/render.hpp"
 #include "deptrack/site/site.hpp"
 
 namespace deptrack::sim {
@@ -30,6 +32,18 @@ struct ScenarioOptions {
   double principal_point_error_px = 4.0;
   double span_m = 12.0;      // wing span of the calibration aircraft (a Seneca), metres
   double jet_span_m = 35.0;  // wing span of the departing jet (a 737), metres
+  // Which validation departure (see KnownDepartures()):
+  //  "default" the 737 departure the data set always had (7 % climb, a 15°
+  //            left turn at 400 ft), unchanged;
+  //  "seneca"  a light twin: short roll, slow, 5 % climb, straight out;
+  //  "turn"    a 747: long roll, 5.5 % climb, a 35° right turn from 80 m
+  //            height, which the cameras see (they see only ~0.15°–3.45°
+  //            above the horizontal, i.e. < ~240 m height at 4 km);
+  //  "hard"    a 737 straight out with every hard case of the video on:
+  //            drifting clouds, an illumination step, birds, camera shake,
+  //            a second aircraft landing on a parallel runway 350 m to the
+  //            left, and a pole in front of each camera across the path.
+  std::string departure = "default";
   // Empty when valid, else a message naming the field.
   std::string Validate() const;
 };
@@ -41,10 +55,16 @@ struct SimulatedFlight {
   std::vector<io::Track2d> tracks;  // one per camera, site order
 };
 
+std::vector<std::string> KnownDepartures();  // "default", "seneca", "turn", "hard"
+
 struct Scenario {
   std::vector<camera::CameraCalibration> true_cameras;  // site order
   std::vector<SimulatedFlight> calibration_flights;     // three, with turns
   SimulatedFlight departure;                            // held out for validation
+  AircraftType departure_aircraft;                      // its type, for rendering
+  // How each camera's departure video is rendered (site order); the hard
+  // cases are on for departure "hard" only.
+  std::vector<RenderOptions> departure_render;
 };
 
 // Cameras are the site's; the true camera of each is its nominal pinhole
@@ -55,5 +75,28 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& opts);
 // <dir>/<flight>_<camera>.csv for every flight; returns the paths written.
 std::vector<std::string> WriteScenario(const std::string& dir, const Scenario& scenario,
                                        const site::Site& site);
+
+struct DepartureVideoOptions {
+  std::string codec = "mjpg";  // "mjpg" (.avi) or "h264" (.mp4)
+  int jpeg_quality = 90;
+  double max_seconds = 0.0;     // > 0: at most this long (short test clips)
+  double max_range_m = 8000.0;  // stop once the aircraft is this far from the cameras
+};
+
+struct DepartureVideos {
+  std::vector<std::string> written;   // videos, sidecars, the video-rate truth
+  std::vector<RenderedVideo> videos;  // site order
+  std::string truth_path;
+};
+
+// Renders every camera's view of the departure from brake release until the
+// aircraft is max_range_m from the cameras' midpoint: <dir>/departure_<camera>
+// .avi (or .mp4) with its .stamps.csv sidecar, each camera at its own frame
+// phase (as the 2-D tracks), with the scenario's frame rate and clock offset;
+// and <dir>/departure_truth_video.csv: utc,lat_deg,lon_deg,h_ellipsoid_m,
+// e_m,n_m,u_m at the first camera's frame times (true GPS time).
+DepartureVideos WriteDepartureVideos(const std::string& dir, const Scenario& scenario,
+                                     const site::Site& site, const ScenarioOptions& opts,
+                                     const DepartureVideoOptions& video);
 
 }  // namespace deptrack::sim
