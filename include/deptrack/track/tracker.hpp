@@ -1,0 +1,288 @@
+#pragma once
+// Per-camera 2-D tracker of the departing aircraft (the dissertation's §4.5,
+// made robust): frame differencing |I_t − I_{t−k}| with an adaptive gap k,
+// a threshold band, open/close, connected components in a search window, and
+// a constant-velocity Kalman filter per image axis that predicts the next
+// window, gates candidates and coasts through short losses. A track is only
+// confirmed after M of N consistent detections, so birds, grass and noise do
+// not start one; a global illumination jump is detected and coasted over.
+//
+// Timing: the centroid of a difference image lies between the aircraft's
+// positions in the two frames compared, so every observation is stamped at
+// the midpoint (t_{i−k} + t_i)/2 of the two frames' UTC stamps; its `frame`
+// field is the newer frame's index. Area and bounding box are those of the
+// difference blob (both positions together), not of the aircraft silhouette.
+//
+// Options are documented in README.md ("Tracker options") and in
+// config/tracker.toml, which holds the defaults.
+
+#include <toml++/toml.h>
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <memory>
+#include <opencv2/core/mat.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "deptrack/camera/camera.hpp"
+#include "deptrack/core/time.hpp"
+#include "deptrack/io/tracks.hpp"
+#include "deptrack/video/frame.hpp"
+
+namespace deptrack::track {
+
+enum class SearchMode { kWindow, kFullFrame };        // TOML "window" / "full_frame"
+enum class StartRegion { kSide, kRect, kFullFrame };  // TOML "side" / "rect" / "full_frame"
+enum class StartSide { kLeft, kRight };               // TOML "left" / "right"
+enum class CentroidMode { kBinary, kIntensity };      // TOML "binary" / "intensity"
+
+// Every knob of the tracker. Defaults suit a 640×480 camera at 25–30 fps
+// seeing a dark aircraft against a brighter sky or runway. Value type.
+struct TrackerOptions {
+  // --- Frame differencing |I_t − I_{t−k}| ---------------------------------
+  int frame_gap = 4;         // k at acquisition (and always, when adaptive_gap is off), frames
+  bool adaptive_gap = true;  // the dissertation's shift register: adapt k to the image motion
+  int frame_gap_max = 30;    // upper bound on k; the tracker keeps this many past frames
+  // While tracking, k grows by one per frame while the predicted motion over
+  // k frames is below gap_min_separation_px (slow take-off roll, long range),
+  // and shrinks while it is above gap_max_separation_px.
+  double gap_min_separation_px = 4.0;
+  double gap_max_separation_px = 10.0;
+
+  // --- Threshold band on the absolute difference, grey levels ---------------
+  int diff_low_gray = 20;    // pixels with low <= |diff| <= high are foreground
+  int diff_high_gray = 255;  // lower than 255 to ignore saturated flashes
+
+  // --- Morphology (square kernels, odd sizes) -------------------------------
+  bool open = true;  // removes specks of sensor noise
+  int open_kernel_px = 3;
+  bool close = true;  // joins the two lobes of the difference blob
+  int close_kernel_px = 5;
+
+  // --- Search window --------------------------------------------------------
+  SearchMode search = SearchMode::kWindow;  // kFullFrame: whole frame every frame (costly)
+  // Where a track may start (acquisition). kSide: the band of rows
+  // [start_row_top_px, start_row_bottom_px) within start_side_width_px of
+  // the start_side edge, where the aircraft begins its roll; kRect: the
+  // rectangle below; kFullFrame: anywhere.
+  StartRegion start_region = StartRegion::kSide;
+  StartSide start_side = StartSide::kLeft;
+  int start_side_width_px = 320;
+  int start_row_top_px = 160;
+  int start_row_bottom_px = 400;
+  int start_rect_x_px = 0;
+  int start_rect_y_px = 0;
+  int start_rect_width_px = 640;
+  int start_rect_height_px = 480;
+  // While tracking, the window is the predicted difference blob (last blob
+  // size plus the motion over k frames) ± window_margin_px +
+  // window_sigma × the predicted position sigma, + window_coast_growth_px
+  // per coasted frame.
+  double window_margin_px = 12.0;
+  double window_sigma = 4.0;
+  double window_coast_growth_px = 2.0;
+
+  // --- Candidates -----------------------------------------------------------
+  double acquire_min_area_px = 12.0;  // smallest blob that may start a track
+  double track_min_area_px = 3.0;     // smallest blob accepted by a running track
+  double max_area_px = 50000.0;       // larger blobs are rejected (cloud shadow, camera shake)
+  double merge_gap_px = 2.0;          // components this close (box gap) form one blob
+  // The two opposite-signed lobes of a moving blob (its two ends along the
+  // motion) are paired into one blob when their centroids are this close
+  // (while acquiring; a running track pairs within its predicted blob size).
+  double lobe_pair_max_px = 100.0;
+  double gate_chi2 = 16.0;  // innovation gate, χ² with 2 degrees of freedom
+  CentroidMode centroid = CentroidMode::kIntensity;  // weight pixels by |diff|, or binary
+  // A running track refuses blobs whose lobe balance (Blob::balance) exceeds
+  // this: a single lobe is where the aircraft was or is, not the midpoint.
+  double max_lobe_imbalance = 0.6;
+  // A running track refuses blobs whose area differs from its recent
+  // (smoothed) area by more than this factor either way: an aircraft does not
+  // change size from frame to frame, a bird crossing it does.
+  double max_area_ratio = 1.6;
+
+  // --- Kalman filter (per axis: position, velocity; pixels, seconds) --------
+  double accel_noise_px_s2 = 20.0;    // white-acceleration density: q = value², px²/s³
+  double measurement_noise_px = 0.5;  // one-sigma centroid noise
+
+  // --- Track management -----------------------------------------------------
+  int confirm_hits = 4;    // M: a track is confirmed after M detections ...
+  int confirm_window = 6;  // N: ... within N consecutive frames
+  // Motion that a confirmed track must show (checked at confirmation; the
+  // Kalman gate keeps it consistent afterwards). Speeds in px per frame.
+  double max_speed_px_per_frame = 8.0;
+  double min_speed_px_per_frame = 0.05;
+  double max_vertical_ratio = 1.0;  // |v_y| <= ratio × |v_x| (+ 2σ): mostly horizontal
+  // The track is dropped after more than max_coast_frames + k consecutive
+  // frame pairs without a detection (an occlusion of n frames spoils n + k
+  // pairs of frames k apart).
+  int max_coast_frames = 10;
+  double end_area_px = 4.0;  // the track ends when the blob stays below this area ...
+  int end_frames = 5;        // ... for this many consecutive detections
+  int max_tentatives = 8;    // unconfirmed hypotheses kept during acquisition
+
+  // --- Illumination changes --------------------------------------------------
+  // The frame mean is measured on a sparse grid (every step-th pixel of every
+  // step-th row); a jump above illumination_jump_gray between the two frames
+  // differenced skips that pair (the track coasts). Smaller offsets are
+  // subtracted from the difference when illumination_compensation is on.
+  int illumination_grid_step_px = 16;
+  double illumination_jump_gray = 10.0;
+  bool illumination_compensation = true;
+  // A frame pair whose window has more than this fraction of pixels in the
+  // threshold band (a local shadow or flash) is skipped the same way.
+  double max_changed_fraction = 0.5;
+
+  // Empty when usable, else a message naming the offending key.
+  std::string Validate() const;
+};
+
+// [tracker] TOML table → options. Unknown or mistyped keys and values that
+// Validate() rejects → ConfigError naming `where` (the file), the line and
+// the key; missing keys keep their defaults.
+TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where);
+
+// Counters since construction. Thread-compatible value.
+struct TrackerStats {
+  std::int64_t frames = 0;               // frames given to Process
+  std::int64_t detections = 0;           // kDetected observations emitted
+  std::int64_t coasted = 0;              // kCoasting observations emitted
+  std::int64_t tracks_started = 0;       // confirmed tracks
+  std::int64_t tracks_dropped = 0;       // tracks ended (misses, small blob, left the image)
+  std::int64_t rejected_candidates = 0;  // blobs refused (area, gate, motion, capacity)
+  std::int64_t illumination_skips = 0;   // frame pairs skipped for an illumination change
+};
+
+// ---------------------------------------------------------------------------
+// Building blocks, exposed so that they can be tested on their own.
+
+// One blob of the difference image, in full-image pixel coordinates (pixel
+// (x, y) has its centre at (x, y)).
+struct Blob {
+  Eigen::Vector2d px{0, 0};  // centroid
+  double area_px = 0.0;      // foreground pixels after morphology
+  io::PixelBox bbox;
+  // Σ(newer − older) / Σ|newer − older| over the blob, in [−1, 1]: near 0
+  // for a moving aircraft (the lobe it left and the lobe it entered cancel),
+  // near ±1 for a single lobe (something appeared or vanished: a target
+  // coming out of or going behind an occlusion, a fast bird, a flash).
+  double balance = 0.0;
+};
+
+// The image stages: difference, threshold band, open/close, connected
+// components, merging of nearby components, centroids. Work is confined to
+// the window. Holds scratch images so that steady-state use does not
+// allocate. Thread-compatible.
+class BlobDetector {
+ public:
+  explicit BlobDetector(const TrackerOptions& opts) : opts_(opts) {}
+  struct Result {
+    std::vector<Blob> blobs;
+    double changed_fraction = 0.0;  // of window pixels in the threshold band, before morphology
+  };
+  // Blobs of |newer − (older + offset_gray)| inside `window` (clipped to the
+  // image by the caller). Both planes CV_8UC1 of the same size. Components
+  // within merge_gap_px are one blob; the two opposite-signed lobes of a
+  // moving blob are paired when their centroids are within lobe_pair_max_px.
+  const Result& Detect(const cv::Mat& newer, const cv::Mat& older, const cv::Rect& window,
+                       double offset_gray, double lobe_pair_max_px);
+
+ private:
+  TrackerOptions opts_;
+  Result result_;
+  cv::Mat shifted_, diff_, mask_, labels_, stats_, centroids_, open_kernel_, close_kernel_;
+  struct Component {
+    double area = 0, sum_w = 0, sum_wx = 0, sum_wy = 0, sum_signed = 0, sum_abs = 0, cx = 0, cy = 0;
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // inclusive box, window coordinates
+    bool merged = false;                 // already added to its root
+    double Balance() const { return sum_abs > 0 ? sum_signed / sum_abs : 0.0; }
+    double Cx(CentroidMode mode) const {
+      return mode == CentroidMode::kIntensity && sum_w > 0 ? sum_wx / sum_w : cx;
+    }
+    double Cy(CentroidMode mode) const {
+      return mode == CentroidMode::kIntensity && sum_w > 0 ? sum_wy / sum_w : cy;
+    }
+  };
+  struct LobePair {
+    double distance;
+    int a, b;
+  };
+  void MergeIntoRoots();
+  std::vector<Component> components_;
+  std::vector<int> parent_, roots_;
+  std::vector<LobePair> pairs_;
+  std::vector<char> paired_;
+};
+
+// Constant-velocity Kalman filter, two states (position px, velocity px/s)
+// per image axis; the axes are independent. Continuous white-acceleration
+// process noise of density q = accel_noise_px_s2² (Q = q [dt³/3 dt²/2;
+// dt²/2 dt]). Value type.
+class PixelKalman {
+ public:
+  PixelKalman() = default;
+  PixelKalman(TimeNs t, const Eigen::Vector2d& px, double position_sigma_px,
+              double velocity_sigma_px_s);
+  // The state advanced to time t (dt < 0 is treated as 0).
+  PixelKalman Predicted(TimeNs t, double accel_noise_px_s2) const;
+  // χ² of the innovation of a position measurement with noise sigma r_px.
+  double Mahalanobis2(const Eigen::Vector2d& z_px, double r_px) const;
+  void Update(const Eigen::Vector2d& z_px, double r_px);
+  // Moves the position estimate, keeping velocity and covariance.
+  void SetPosition(const Eigen::Vector2d& px) {
+    x_[0] = px.x();
+    y_[0] = px.y();
+  }
+
+  TimeNs time() const { return t_; }
+  Eigen::Vector2d position_px() const { return {x_[0], y_[0]}; }
+  Eigen::Vector2d velocity_px_s() const { return {x_[1], y_[1]}; }
+  Eigen::Vector2d position_sigma_px() const;
+  Eigen::Vector2d velocity_sigma_px_s() const;
+
+ private:
+  TimeNs t_ = 0;
+  Eigen::Vector2d x_{0, 0}, y_{0, 0};  // (position, velocity) of each axis
+  Eigen::Matrix2d px_cov_ = Eigen::Matrix2d::Identity(), py_cov_ = Eigen::Matrix2d::Identity();
+};
+
+// The gap k for the next frame: one step towards keeping the predicted
+// motion over k frames within [gap_min_separation_px, gap_max_separation_px].
+int AdaptFrameGap(int k, double motion_px_per_frame, const TrackerOptions& opts);
+
+// Midpoint of two stamps, exact in integer nanoseconds (rounded down).
+inline TimeNs MidpointTime(TimeNs older, TimeNs newer) { return older + (newer - older) / 2; }
+
+// ---------------------------------------------------------------------------
+
+// Tracks one camera's departing aircraft. Not thread-safe: one thread calls
+// Process. Keeps references (not copies) to the last frame_gap_max frames'
+// planes, so the producer must not write to a plane after handing it over.
+class Tracker {
+ public:
+  // Throws ConfigError on invalid options or image size.
+  Tracker(camera::ImageSize image, const TrackerOptions& opts);
+  ~Tracker();
+  Tracker(Tracker&&) noexcept;
+  Tracker& operator=(Tracker&&) noexcept;
+
+  // Frames must come in increasing index and UTC order; a frame of another
+  // size than `image`, of another type than CV_8UC1, or out of order →
+  // InputError naming both. Returns the observation this frame produced
+  // (detected or coasting), or nullopt. Observations are stamped at the
+  // midpoint of the two frames differenced; `frame` is the newer frame.
+  std::optional<io::Observation2d> Process(const video::Frame& frame);
+
+  const TrackerStats& stats() const;
+  bool tracking() const;
+  int frame_gap() const;  // the k the next frame will be differenced with
+  const TrackerOptions& options() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace deptrack::track

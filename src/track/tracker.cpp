@@ -1,0 +1,474 @@
+// The per-camera tracker: frame history, acquisition (M-of-N confirmation of
+// tentative tracks in the start region), window tracking with the Kalman
+// gate, coasting, the end of a track, and illumination skips. The image
+// stages are in detect.cpp, the motion model in kalman.cpp.
+
+#include "deptrack/track/tracker.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <deque>
+#include <limits>
+#include <opencv2/core.hpp>
+
+#include "deptrack/core/error.hpp"
+
+namespace deptrack::track {
+namespace {
+
+// Mean grey level on a sparse grid: a frame-wide brightness measure that
+// costs 1/step² of the frame.
+double SparseMean(const cv::Mat& plane, int step) {
+  const int y_start = std::min(step / 2, plane.rows - 1);
+  const int x_start = std::min(step / 2, plane.cols - 1);
+  std::int64_t sum = 0;
+  std::int64_t n = 0;
+  for (int y = y_start; y < plane.rows; y += step) {
+    const uchar* row = plane.ptr<uchar>(y);
+    for (int x = x_start; x < plane.cols; x += step) {
+      sum += row[x];
+      ++n;
+    }
+  }
+  return n > 0 ? static_cast<double>(sum) / static_cast<double>(n) : 0.0;
+}
+
+cv::Rect StartRect(camera::ImageSize image, const TrackerOptions& o) {
+  const cv::Rect whole(0, 0, image.width, image.height);
+  switch (o.start_region) {
+    case StartRegion::kFullFrame:
+      return whole;
+    case StartRegion::kRect:
+      return cv::Rect(o.start_rect_x_px, o.start_rect_y_px, o.start_rect_width_px,
+                      o.start_rect_height_px) &
+             whole;
+    case StartRegion::kSide:
+      break;
+  }
+  const int width = std::min(o.start_side_width_px, image.width);
+  const int x = o.start_side == StartSide::kLeft ? 0 : image.width - width;
+  return cv::Rect(x, o.start_row_top_px, width, o.start_row_bottom_px - o.start_row_top_px) & whole;
+}
+
+// Hits among the last `window` frames of a history bit register (bit 0 = now).
+int Hits(std::uint32_t history, int window) {
+  const std::uint32_t mask = window >= 32 ? ~0u : ((1u << window) - 1u);
+  return std::popcount(history & mask);
+}
+
+// Weight of the newest detection in the track's smoothed area: a few
+// frames' memory, so k steps and slow range changes pass the area gate.
+constexpr double kAreaSmoothing = 0.3;
+// Box dimensions jitter by a pixel each side with the threshold.
+constexpr double kBoxSlackPx = 2.0;
+
+}  // namespace
+
+struct Tracker::Impl {
+  struct Past {
+    std::int64_t index = 0;
+    TimeNs utc = 0;
+    cv::Mat plane;
+    double mean_gray = 0;
+  };
+  // An unconfirmed hypothesis during acquisition.
+  struct Tentative {
+    PixelKalman kf;
+    std::uint32_t history = 1;  // bit i set: detected i frames ago
+    int age_frames = 1;
+    Blob last;
+    TimeNs last_t = 0;
+  };
+
+  Impl(camera::ImageSize image_in, const TrackerOptions& opts_in)
+      : image(image_in), opts(opts_in), detector(opts_in), k(opts_in.frame_gap) {}
+
+  camera::ImageSize image;
+  TrackerOptions opts;
+  TrackerStats stats;
+  BlobDetector detector;
+  cv::Rect start_rect;
+  std::deque<Past> ring;  // the last frame_gap_max + 1 frames, oldest first
+  int k;                  // current frame gap
+  bool have_last = false;
+  std::int64_t last_index = 0;
+  TimeNs last_utc = 0;
+
+  // Confirmed track.
+  bool tracking = false;
+  PixelKalman kf;
+  Blob last_blob;
+  int misses = 0;     // consecutive frames without a detection
+  int coast_run = 0;  // consecutive coasted frames for any reason (misses, illumination)
+  int small_run = 0;  // consecutive detections below end_area_px
+  int track_detections = 0;
+  double area_smoothed_px = 0;  // exponential average of the detections' areas
+
+  std::vector<Tentative> tentatives;
+
+  void Check(const video::Frame& f) const {
+    if (f.plane.empty() || f.plane.type() != CV_8UC1) {
+      throw InputError(fmt::format(
+          "tracker: frame {}: the image plane must be 8-bit single-channel (CV_8UC1), not {}",
+          f.index, f.plane.empty() ? std::string("empty") : cv::typeToString(f.plane.type())));
+    }
+    if (f.plane.cols != image.width || f.plane.rows != image.height) {
+      throw InputError(
+          fmt::format("tracker: frame {} is {}x{} but the tracker was set up for {}x{}", f.index,
+                      f.plane.cols, f.plane.rows, image.width, image.height));
+    }
+    if (have_last && f.index <= last_index) {
+      throw InputError(fmt::format(
+          "tracker: frame index {} after {}: frames must come in increasing index order", f.index,
+          last_index));
+    }
+    if (have_last && f.utc <= last_utc) {
+      throw InputError(fmt::format(
+          "tracker: frame {} has UTC stamp {} ns, not after frame {}'s {} ns: stamps must increase",
+          f.index, f.utc, last_index, last_utc));
+    }
+  }
+
+  // Seconds per frame index step, from the stamps in the history.
+  double FramePeriodS() const {
+    const Past& a = ring.front();
+    const Past& b = ring.back();
+    return ToSeconds(b.utc - a.utc) / static_cast<double>(b.index - a.index);
+  }
+
+  double R() const { return opts.measurement_noise_px; }
+  double Q() const { return opts.accel_noise_px_s2; }
+
+  io::Observation2d Observation(TimeNs t, std::int64_t frame, const Eigen::Vector2d& px,
+                                const Blob* blob) const {
+    io::Observation2d o;
+    o.t = t;
+    o.frame = frame;
+    o.px = px;
+    if (blob != nullptr) {
+      o.area_px = blob->area_px;
+      o.bbox = blob->bbox;
+      o.state = io::DetectionState::kDetected;
+    } else {
+      o.state = io::DetectionState::kCoasting;
+    }
+    return o;
+  }
+
+  // The blob is the size of the track's recent blobs (area, and box within
+  // the square root of the area ratio plus a pixel of noise each side).
+  // Unknown right after k changed, as the difference blob grows or shrinks
+  // with the separation of its two lobes.
+  bool SizeConsistent(const Blob& b) const {
+    if (area_smoothed_px <= 0) return true;
+    const double r = opts.max_area_ratio;
+    if (b.area_px > r * area_smoothed_px || b.area_px * r < area_smoothed_px) return false;
+    const double rd = std::sqrt(r);
+    const auto dim_ok = [rd](int now, int before) {
+      return now <= rd * before + kBoxSlackPx && before <= rd * now + kBoxSlackPx;
+    };
+    return dim_ok(b.bbox.width, last_blob.bbox.width) &&
+           dim_ok(b.bbox.height, last_blob.bbox.height);
+  }
+
+  // Changes k only once the track has a few detections beyond its
+  // confirmation: a fresh track's velocity is still rough, and a wrong k
+  // (too short) loses a slow blob.
+  void AdaptGap(double period_s) {
+    if (++track_detections < opts.confirm_window) return;
+    const int before = k;
+    k = AdaptFrameGap(k, kf.velocity_px_s().norm() * period_s, opts);
+    if (k != before) area_smoothed_px = 0;  // the blob's size changes with k
+  }
+
+  void Drop() {
+    tracking = false;
+    ++stats.tracks_dropped;
+    k = opts.frame_gap;
+    misses = coast_run = small_run = 0;
+    tentatives.clear();
+  }
+
+  bool LooksLikeAircraft(const PixelKalman& f, double period_s) const {
+    const Eigen::Vector2d v = f.velocity_px_s() * period_s;  // px per frame
+    const Eigen::Vector2d sv = f.velocity_sigma_px_s() * period_s;
+    const double speed = v.norm();
+    return speed <= opts.max_speed_px_per_frame && speed >= opts.min_speed_px_per_frame &&
+           std::abs(v.y()) <= opts.max_vertical_ratio * std::abs(v.x()) + 2.0 * sv.y();
+  }
+
+  // The predicted difference blob (the last one, widened by the motion over
+  // the current gap) plus margins for the prediction's uncertainty and for
+  // coasting, clipped to the image.
+  cv::Rect Window(const PixelKalman& pred, double span_s) const {
+    const Eigen::Vector2d p = pred.position_px();
+    const Eigen::Vector2d v = pred.velocity_px_s();
+    const Eigen::Vector2d s = pred.position_sigma_px();
+    const double extra = opts.window_margin_px + opts.window_coast_growth_px * coast_run;
+    const double r2 = R() * R();
+    const double hw = 0.5 * last_blob.bbox.width + 0.5 * std::abs(v.x()) * span_s + extra +
+                      opts.window_sigma * std::sqrt(s.x() * s.x() + r2);
+    const double hh = 0.5 * last_blob.bbox.height + 0.5 * std::abs(v.y()) * span_s + extra +
+                      opts.window_sigma * std::sqrt(s.y() * s.y() + r2);
+    const int x0 = static_cast<int>(std::floor(p.x() - hw));
+    const int y0 = static_cast<int>(std::floor(p.y() - hh));
+    const int x1 = static_cast<int>(std::ceil(p.x() + hw));
+    const int y1 = static_cast<int>(std::ceil(p.y() + hh));
+    return cv::Rect(x0, y0, x1 - x0 + 1, y1 - y0 + 1) & cv::Rect(0, 0, image.width, image.height);
+  }
+
+  std::optional<io::Observation2d> Process(const video::Frame& f) {
+    Check(f);
+    have_last = true;
+    last_index = f.index;
+    last_utc = f.utc;
+    ++stats.frames;
+    ring.push_back({f.index, f.utc, f.plane, SparseMean(f.plane, opts.illumination_grid_step_px)});
+    while (static_cast<int>(ring.size()) > opts.frame_gap_max + 1) ring.pop_front();
+    if (ring.size() < 2) return std::nullopt;
+
+    const int gap = std::min(k, static_cast<int>(ring.size()) - 1);
+    const Past& cur = ring.back();
+    const Past& old = ring[ring.size() - 1 - static_cast<std::size_t>(gap)];
+    const TimeNs t = MidpointTime(old.utc, cur.utc);
+    const double jump_gray = cur.mean_gray - old.mean_gray;
+    const bool jumped = std::abs(jump_gray) > opts.illumination_jump_gray;
+    const double offset_gray = opts.illumination_compensation ? jump_gray : 0.0;
+    if (tracking) return Track(cur, old, t, jumped, offset_gray);
+    return Acquire(cur, old, t, jumped, offset_gray);
+  }
+
+  std::optional<io::Observation2d> Track(const Past& cur, const Past& old, TimeNs t, bool jumped,
+                                         double offset_gray) {
+    const double period_s = FramePeriodS();
+    const double span_s = ToSeconds(cur.utc - old.utc);
+    const PixelKalman pred = kf.Predicted(t, Q());
+    if (!image.Contains(pred.position_px())) {
+      Drop();  // the aircraft left the image
+      return std::nullopt;
+    }
+    const cv::Rect window = opts.search == SearchMode::kFullFrame
+                                ? cv::Rect(0, 0, image.width, image.height)
+                                : Window(pred, span_s);
+    bool skip = jumped || window.empty();
+    const BlobDetector::Result* res = nullptr;
+    if (!skip) {
+      // The lobes are at the blob's two ends: pair them up to its length
+      // (the last blob's box) plus the motion over the gap.
+      const double length_px = std::hypot(last_blob.bbox.width, last_blob.bbox.height) +
+                               pred.velocity_px_s().norm() * span_s + opts.window_margin_px;
+      res = &detector.Detect(cur.plane, old.plane, window, offset_gray, length_px);
+      skip = res->changed_fraction > opts.max_changed_fraction;
+    }
+    if (skip) {
+      // Not a miss: the frame pair says nothing about the aircraft. Coast,
+      // but not forever (a flickering light would otherwise hold the track).
+      ++stats.illumination_skips;
+      kf = pred;
+      if (++coast_run > opts.max_coast_frames + 2 * opts.frame_gap_max) {
+        Drop();
+        return std::nullopt;
+      }
+      ++stats.coasted;
+      return Observation(t, cur.index, pred.position_px(), nullptr);
+    }
+
+    int best = -1;
+    double best_d2 = std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < res->blobs.size(); ++i) {
+      const Blob& b = res->blobs[i];
+      if (b.area_px < opts.track_min_area_px || b.area_px > opts.max_area_px) continue;
+      if (std::abs(b.balance) > opts.max_lobe_imbalance) continue;
+      if (!SizeConsistent(b)) continue;
+      const double d2 = pred.Mahalanobis2(b.px, R());
+      if (d2 <= opts.gate_chi2 && d2 < best_d2) {
+        best_d2 = d2;
+        best = static_cast<int>(i);
+      }
+    }
+    stats.rejected_candidates += static_cast<std::int64_t>(res->blobs.size()) - (best >= 0 ? 1 : 0);
+    kf = pred;
+    if (best < 0) {
+      ++coast_run;
+      if (++misses > opts.max_coast_frames + k) {
+        Drop();
+        return std::nullopt;
+      }
+      ++stats.coasted;
+      return Observation(t, cur.index, pred.position_px(), nullptr);
+    }
+
+    const Blob blob = res->blobs[static_cast<std::size_t>(best)];
+    kf.Update(blob.px, R());
+    last_blob = blob;
+    area_smoothed_px = area_smoothed_px <= 0
+                           ? blob.area_px
+                           : area_smoothed_px + kAreaSmoothing * (blob.area_px - area_smoothed_px);
+    misses = coast_run = 0;
+    ++stats.detections;
+    const io::Observation2d obs = Observation(t, cur.index, blob.px, &blob);
+    small_run = blob.area_px < opts.end_area_px ? small_run + 1 : 0;
+    if (small_run >= opts.end_frames) {
+      Drop();  // the aircraft faded below what the difference can follow
+    } else {
+      AdaptGap(period_s);
+    }
+    return obs;
+  }
+
+  void Confirm(const Tentative& tent) {
+    tentatives.clear();
+    tracking = true;
+    kf = tent.kf;
+    last_blob = tent.last;
+    area_smoothed_px = tent.last.area_px;
+    misses = coast_run = small_run = track_detections = 0;
+    ++stats.tracks_started;
+    ++stats.detections;
+  }
+
+  std::optional<io::Observation2d> Acquire(const Past& cur, const Past& old, TimeNs t, bool jumped,
+                                           double offset_gray) {
+    // An illumination change would appear as blobs everywhere: the frame
+    // pair is skipped and the tentative tracks neither gain nor lose.
+    if (jumped) {
+      ++stats.illumination_skips;
+      return std::nullopt;
+    }
+    const cv::Rect region = opts.search == SearchMode::kFullFrame
+                                ? cv::Rect(0, 0, image.width, image.height)
+                                : start_rect;
+    const BlobDetector::Result& res =
+        detector.Detect(cur.plane, old.plane, region, offset_gray, opts.lobe_pair_max_px);
+    if (res.changed_fraction > opts.max_changed_fraction) {
+      ++stats.illumination_skips;
+      return std::nullopt;
+    }
+    const double period_s = FramePeriodS();
+
+    std::vector<const Blob*> candidates;
+    for (const Blob& b : res.blobs) {
+      if (b.area_px >= opts.acquire_min_area_px && b.area_px <= opts.max_area_px) {
+        candidates.push_back(&b);
+      } else {
+        ++stats.rejected_candidates;
+      }
+    }
+
+    // Associate candidates with tentative tracks, best χ² first; a pairing
+    // must pass the gate and imply an aircraft-like speed.
+    struct Pair {
+      double d2;
+      std::size_t tentative, candidate;
+    };
+    std::vector<Pair> pairs;
+    std::vector<PixelKalman> preds;
+    preds.reserve(tentatives.size());
+    for (std::size_t ti = 0; ti < tentatives.size(); ++ti) {
+      const Tentative& tent = tentatives[ti];
+      preds.push_back(tent.kf.Predicted(t, Q()));
+      const double frames = std::max(1e-9, ToSeconds(t - tent.last_t) / period_s);
+      for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
+        const double d2 = preds[ti].Mahalanobis2(candidates[ci]->px, R());
+        const double speed = (candidates[ci]->px - tent.last.px).norm() / frames;
+        if (d2 <= opts.gate_chi2 && speed <= opts.max_speed_px_per_frame) {
+          pairs.push_back({d2, ti, ci});
+        }
+      }
+    }
+    std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.d2 < b.d2; });
+    std::vector<int> assigned(tentatives.size(), -1);
+    std::vector<bool> used(candidates.size(), false);
+    for (const Pair& p : pairs) {
+      if (assigned[p.tentative] >= 0 || used[p.candidate]) continue;
+      assigned[p.tentative] = static_cast<int>(p.candidate);
+      used[p.candidate] = true;
+    }
+
+    int confirmed = -1;
+    for (std::size_t ti = 0; ti < tentatives.size(); ++ti) {
+      Tentative& tent = tentatives[ti];
+      tent.kf = preds[ti];
+      tent.history <<= 1;
+      ++tent.age_frames;
+      if (assigned[ti] < 0) continue;
+      const Blob& b = *candidates[static_cast<std::size_t>(assigned[ti])];
+      tent.kf.Update(b.px, R());
+      tent.history |= 1u;
+      tent.last = b;
+      tent.last_t = t;
+      if (Hits(tent.history, opts.confirm_window) >= opts.confirm_hits &&
+          LooksLikeAircraft(tent.kf, period_s)) {
+        if (confirmed < 0 || Hits(tent.history, opts.confirm_window) >
+                                 Hits(tentatives[confirmed].history, opts.confirm_window)) {
+          confirmed = static_cast<int>(ti);
+        }
+      }
+    }
+
+    if (confirmed >= 0) {
+      Confirm(tentatives[static_cast<std::size_t>(confirmed)]);
+      const io::Observation2d obs = Observation(t, cur.index, last_blob.px, &last_blob);
+      AdaptGap(period_s);
+      return obs;
+    }
+
+    // A hypothesis that can no longer reach M hits within N frames goes.
+    // It counts as a rejected candidate: its blobs did not move like an
+    // aircraft.
+    stats.rejected_candidates += std::erase_if(tentatives, [&](const Tentative& tent) {
+      const int span = std::min(tent.age_frames, opts.confirm_window);
+      const int misses_in_window = span - Hits(tent.history, opts.confirm_window);
+      return misses_in_window > opts.confirm_window - opts.confirm_hits;
+    });
+    const double velocity_sigma_px_s = 0.5 * opts.max_speed_px_per_frame / period_s;
+    for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
+      if (used[ci]) continue;
+      if (static_cast<int>(tentatives.size()) >= opts.max_tentatives) {
+        ++stats.rejected_candidates;
+        continue;
+      }
+      Tentative tent;
+      tent.kf = PixelKalman(t, candidates[ci]->px, R(), velocity_sigma_px_s);
+      tent.last = *candidates[ci];
+      tent.last_t = t;
+      tentatives.push_back(tent);
+    }
+    return std::nullopt;
+  }
+};
+
+Tracker::Tracker(camera::ImageSize image, const TrackerOptions& opts) {
+  if (const std::string problem = opts.Validate(); !problem.empty()) {
+    throw ConfigError("tracker options: " + problem);
+  }
+  if (image.width < 1 || image.height < 1) {
+    throw ConfigError(
+        fmt::format("tracker: image size {}x{} must be positive", image.width, image.height));
+  }
+  impl_ = std::make_unique<Impl>(image, opts);
+  impl_->start_rect = StartRect(image, opts);
+  if (impl_->start_rect.empty()) {
+    throw ConfigError(fmt::format(
+        "tracker options: the start region (start_region, start_side_width_px, start_row_*_px or "
+        "start_rect_*_px) lies outside the {}x{} image",
+        image.width, image.height));
+  }
+}
+
+Tracker::~Tracker() = default;
+Tracker::Tracker(Tracker&&) noexcept = default;
+Tracker& Tracker::operator=(Tracker&&) noexcept = default;
+
+std::optional<io::Observation2d> Tracker::Process(const video::Frame& frame) {
+  return impl_->Process(frame);
+}
+const TrackerStats& Tracker::stats() const { return impl_->stats; }
+bool Tracker::tracking() const { return impl_->tracking; }
+int Tracker::frame_gap() const { return impl_->k; }
+const TrackerOptions& Tracker::options() const { return impl_->opts; }
+
+}  // namespace deptrack::track
