@@ -88,15 +88,7 @@ FeedResult Feed(
     const std::function<double(int)>& offset_at = [](int) { return 0.0; }) {
   FeedResult run;
   for (int i = 0; i < n; ++i) {
-    const int k_before = tracker.frame_gap();
-    auto o = tracker.Process(scene.Render(i, shapes_at(i), offset_at(i)));
-    if (std::getenv("TRK_DEBUG") && o) {
-      const auto sh = shapes_at(i);
-      const Eigen::Vector2d tr = sh.empty() ? Eigen::Vector2d(0, 0) : sh[0].At(o->t);
-      std::printf("i=%d k=%d st=%d px=(%.3f,%.3f) truth=(%.3f,%.3f) area=%.0f bbox=%d,%d,%d,%d\n",
-                  i, k_before, static_cast<int>(o->state), o->px.x(), o->px.y(), tr.x(), tr.y(),
-                  o->area_px, o->bbox.x, o->bbox.y, o->bbox.width, o->bbox.height);
-    }
+    const auto o = tracker.Process(scene.Render(i, shapes_at(i), offset_at(i)));
     if (o) {
       run.obs.push_back(*o);
       run.processed.push_back(i);
@@ -267,6 +259,35 @@ TEST(Tracker, EndsTheTrackWhenTheAircraftLeavesTheImage) {
   EXPECT_EQ(tracker.stats().tracks_dropped, 1);
   EXPECT_FALSE(tracker.tracking());
   for (const auto& obs : run.obs) EXPECT_LT(obs.px.x(), 320.0);
+}
+
+TEST(Tracker, EndsTheTrackWhenTheBlobStaysBelowTheEndArea) {
+  const Scene scene({640, 480});
+  TrackerOptions o;
+  o.adaptive_gap = false;
+  o.end_area_px = 200.0;  // the aircraft's difference blob is ~100 px: "too small" at once
+  o.end_frames = 3;
+  Tracker tracker(scene.image(), o);
+  const FeedResult run = Feed(tracker, scene, 40, [](int) { return std::vector{kAircraft}; });
+  // Each track is confirmed, then ended after end_frames detections below
+  // end_area_px (and the blob, still there, starts the next one): runs of
+  // exactly end_frames consecutive observations, no coasting: the track
+  // ended rather than lost the aircraft.
+  ASSERT_GE(tracker.stats().tracks_started, 2);
+  EXPECT_GE(tracker.stats().tracks_dropped, tracker.stats().tracks_started - 1);
+  EXPECT_EQ(tracker.stats().coasted, 0);
+  std::vector<int> runs{1};
+  for (std::size_t i = 1; i < run.obs.size(); ++i) {
+    EXPECT_LT(run.obs[i].area_px, o.end_area_px);
+    if (run.processed[i] == run.processed[i - 1] + 1) {
+      ++runs.back();
+    } else {
+      EXPECT_GE(run.processed[i] - run.processed[i - 1], o.confirm_hits);  // a new confirmation
+      runs.push_back(1);
+    }
+  }
+  EXPECT_EQ(static_cast<std::int64_t>(runs.size()), tracker.stats().tracks_started);
+  for (std::size_t r = 0; r + 1 < runs.size(); ++r) EXPECT_EQ(runs[r], o.end_frames);
 }
 
 TEST(Tracker, ABirdDoesNotStartATrack) {

@@ -209,10 +209,14 @@ struct Tracker::Impl {
     const Eigen::Vector2d s = pred.position_sigma_px();
     const double extra = opts.window_margin_px + opts.window_coast_growth_px * coast_run;
     const double r2 = R() * R();
-    const double hw = 0.5 * last_blob.bbox.width + 0.5 * std::abs(v.x()) * span_s + extra +
-                      opts.window_sigma * std::sqrt(s.x() * s.x() + r2);
-    const double hh = 0.5 * last_blob.bbox.height + 0.5 * std::abs(v.y()) * span_s + extra +
-                      opts.window_sigma * std::sqrt(s.y() * s.y() + r2);
+    double hw = 0.5 * last_blob.bbox.width + 0.5 * std::abs(v.x()) * span_s + extra +
+                opts.window_sigma * std::sqrt(s.x() * s.x() + r2);
+    double hh = 0.5 * last_blob.bbox.height + 0.5 * std::abs(v.y()) * span_s + extra +
+                opts.window_sigma * std::sqrt(s.y() * s.y() + r2);
+    // A filter told to expect huge accelerations predicts huge windows; the
+    // image bounds them (and keeps the casts below in range).
+    hw = std::min(hw, static_cast<double>(image.width));
+    hh = std::min(hh, static_cast<double>(image.height));
     const int x0 = static_cast<int>(std::floor(p.x() - hw));
     const int y0 = static_cast<int>(std::floor(p.y() - hh));
     const int x1 = static_cast<int>(std::ceil(p.x() + hw));
@@ -325,7 +329,8 @@ struct Tracker::Impl {
     kf = tent.kf;
     last_blob = tent.last;
     area_smoothed_px = tent.last.area_px;
-    misses = coast_run = small_run = track_detections = 0;
+    misses = coast_run = track_detections = 0;
+    small_run = tent.last.area_px < opts.end_area_px ? 1 : 0;
     ++stats.tracks_started;
     ++stats.detections;
   }

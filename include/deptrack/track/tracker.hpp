@@ -272,7 +272,10 @@ class Tracker {
   // size than `image`, of another type than CV_8UC1, or out of order →
   // InputError naming both. Returns the observation this frame produced
   // (detected or coasting), or nullopt. Observations are stamped at the
-  // midpoint of the two frames differenced; `frame` is the newer frame.
+  // midpoint of the two frames differenced; `frame` is the newer frame. A
+  // kDetected observation carries the measured centroid (not the filtered
+  // one), the blob's area and box; a kCoasting one the Kalman prediction at
+  // that stamp, area 0 and an empty box.
   std::optional<io::Observation2d> Process(const video::Frame& frame);
 
   const TrackerStats& stats() const;
