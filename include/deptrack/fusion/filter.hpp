@@ -1,0 +1,209 @@
+#pragma once
+// Stereo fusion: an extended Kalman filter in the local ENU frame (metres)
+// fed directly by each camera's pixel centroids at that camera's own time
+// stamps (the NASA report's §3.6 / chapter 6 "filter on image measurements"
+// approach). The cameras need not be synchronised: every centroid is one
+// 2-D measurement h(x) = camera->Project(p), so a frame seen by one camera
+// only still updates the track along that camera's ray, and the depth comes
+// from the motion model between the two cameras' frames.
+//
+//  - Motion models: constant velocity driven by white acceleration (PSD
+//    accel_psd, m²/s³), or constant acceleration driven by white jerk (PSD
+//    jerk_psd, m²/s⁵), per ENU axis.
+//  - Initialisation: triangulate::Triangulate(kOptimal) of two cameras'
+//    pixels at one instant (the other camera's pixel interpolated to that
+//    instant between two of its samples), position covariance from the
+//    triangulation, velocity from a broad prior.
+//  - Innovation gate: a measurement whose squared Mahalanobis innovation
+//    exceeds gate_chi2 (χ², 2 dof) is rejected (birds, blob merges, and the
+//    errors along the epipolar line that triangulation cannot see).
+//  - Resets: when every camera has had max_consecutive_gated consecutive
+//    measurements gated, when no measurement at all was accepted in
+//    max_consecutive_gated × (number of cameras) measurements, or when the
+//    last accepted update is more than max_coast_s old, the track is ended
+//    and a new segment is initialised from the following measurements.
+//  - Offline Rauch-Tung-Striebel smoothing of each segment.
+//
+// StereoFilter is thread-compatible (one thread at a time); the cameras are
+// not owned and must outlive it. The kalman:: functions are pure.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "deptrack/camera/camera.hpp"
+#include "deptrack/core/time.hpp"
+
+namespace deptrack::fusion {
+
+// One camera's centroid at that camera's time stamp.
+struct PixelMeasurement {
+  TimeNs t = 0;              // UTC stamp (already corrected to the common clock)
+  int camera = 0;            // index into the filter's cameras
+  Eigen::Vector2d px{0, 0};  // centroid, pixels (distorted, as measured)
+  double sigma_px = 0.5;     // one-sigma isotropic centroid noise, pixels, > 0
+  std::int64_t frame = -1;   // frame index, for reports (-1 = unknown)
+};
+
+enum class MotionModel { kConstantVelocity, kConstantAcceleration };
+std::string_view ToString(MotionModel m);  // "cv", "ca"
+
+struct FilterOptions {
+  MotionModel model = MotionModel::kConstantVelocity;
+  // Constant velocity: power spectral density of the white acceleration per
+  // ENU axis, m²/s³ (velocity random walk: σ_v grows by sqrt(q·dt)).
+  double accel_psd = 1.0;
+  // Constant acceleration: PSD of the white jerk per axis, m²/s⁵.
+  double jerk_psd = 0.5;
+  // Innovation gate on the squared Mahalanobis distance of a 2-D pixel
+  // innovation (χ², 2 dof): 13.8 ≈ p 0.001 of rejecting a good measurement.
+  double gate_chi2 = 13.8;
+  // Reset after this many consecutive gated measurements from every camera
+  // (see the header comment).
+  int max_consecutive_gated = 15;
+  // Reset when a measurement comes more than this after the last accepted
+  // update (the prediction is no longer worth keeping), seconds.
+  double max_coast_s = 5.0;
+  // Initialisation: the two cameras' samples triangulated together are at
+  // most this far apart in time (after interpolation to a common instant the
+  // bracketing samples may each be this far from it), seconds.
+  double init_max_dt_s = 0.040;
+  // One-sigma prior of each velocity component at initialisation, m/s.
+  double init_velocity_sigma_mps = 100.0;
+  // One-sigma prior of each acceleration component (constant acceleration
+  // model) at initialisation, m/s².
+  double init_accel_sigma_mps2 = 5.0;
+  // Only triangulations whose largest ray angle is at least this are used
+  // to initialise, degrees.
+  double init_min_angle_deg = 0.1;
+  // Empty when valid, else a message naming the field.
+  std::string Validate() const;
+};
+
+struct FusedState {
+  TimeNs t = 0;
+  Eigen::Vector3d p_enu_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d v_enu_mps = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d p_cov_m2 = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d v_cov = Eigen::Matrix3d::Zero();  // (m/s)²
+  int segment = 0;      // 0, 1, ...: a new segment starts at every (re)initialisation
+  int n_updates = 0;    // measurements merged into this state
+  std::string cameras;  // names of those measurements' cameras, '+'-joined ("master+remote")
+};
+
+enum class Outcome {
+  kBuffered,     // no track yet: kept for initialisation
+  kInitialised,  // completed a triangulation that started a new segment
+  kAccepted,     // passed the gate and updated the track
+  kGated,        // failed the gate (or was behind the camera): not used
+  kReset,        // ended the track; the measurement is kept for re-initialisation
+};
+std::string_view ToString(Outcome o);
+
+struct FilterStats {
+  std::int64_t measurements = 0;      // Add() calls that did not throw
+  std::int64_t accepted = 0;          // EKF updates (kAccepted)
+  std::int64_t gated = 0;             // rejected by the gate or behind the camera
+  std::int64_t resets = 0;            // tracks ended by a reset
+  std::int64_t segments = 0;          // (re)initialisations
+  std::int64_t initialised_with = 0;  // measurements consumed by initialisations
+};
+
+// --- Pure Kalman building blocks (used by the filter, tested alone) ---------
+namespace kalman {
+
+// The state is (p, v) for kConstantVelocity and (p, v, a) for
+// kConstantAcceleration, 3 components each, ENU.
+int StateSize(MotionModel m);
+// Transition over dt seconds and its process noise for PSD q (accel_psd or
+// jerk_psd by model).
+Eigen::MatrixXd Transition(MotionModel m, double dt_s);
+Eigen::MatrixXd ProcessNoise(MotionModel m, double dt_s, double psd);
+
+// One time step as kept for smoothing: the prediction into this step (from
+// the previous step through `transition`) and the filtered result.
+// first == true starts a segment (no prediction; x_pred = x_filt).
+struct Step {
+  TimeNs t = 0;
+  bool first = true;
+  Eigen::VectorXd x_pred, x_filt;
+  Eigen::MatrixXd p_pred, p_filt;
+  Eigen::MatrixXd transition;  // from the previous step to this one
+};
+
+struct Smoothed {
+  std::vector<Eigen::VectorXd> x;
+  std::vector<Eigen::MatrixXd> p;
+};
+// Rauch-Tung-Striebel backward pass over steps; each run from a `first`
+// step to the next is smoothed on its own.
+Smoothed RtsSmooth(const std::vector<Step>& steps);
+
+// Linear(ised) update of (x, P) by measurement z with prediction h, Jacobian
+// H and covariance R, in Joseph form. Returns the squared Mahalanobis
+// distance of the innovation; when `gate` > 0 and it exceeds gate, x and P
+// are left unchanged.
+double Update(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
+              const Eigen::VectorXd& h, const Eigen::MatrixXd& jac, const Eigen::MatrixXd& r,
+              double gate = 0.0);
+
+}  // namespace kalman
+
+class StereoFilter {
+ public:
+  // cameras[i] is named camera_names[i]; at least two cameras, none null.
+  // Throws ConfigError on invalid options or cameras.
+  StereoFilter(std::vector<const camera::Camera*> cameras, std::vector<std::string> camera_names,
+               const FilterOptions& opts);
+
+  // Measurements in non-decreasing t across cameras (the pipeline merges
+  // them). Throws InputError for an earlier t than the previous one, an
+  // unknown camera, a non-finite pixel or a σ that is not > 0.
+  Outcome Add(const PixelMeasurement& m);
+
+  // Latest filtered state of the live track; nullopt before the first
+  // initialisation and after a reset until the next one.
+  std::optional<FusedState> Current() const;
+  const std::vector<FusedState>& Filtered() const;  // whole history
+  std::vector<FusedState> Smoothed() const;         // RTS over the history, per segment
+  const FilterStats& stats() const { return stats_; }
+  const FilterOptions& options() const { return opts_; }
+
+ private:
+  bool TryInitialise(const PixelMeasurement& m);
+  void EndTrack();
+  FusedState MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t) const;
+
+  std::vector<const camera::Camera*> cameras_;
+  std::vector<std::string> names_;
+  FilterOptions opts_;
+  int n_ = 6;  // state size
+
+  bool tracking_ = false;
+  TimeNs last_t_ = 0;
+  bool any_ = false;
+  Eigen::VectorXd x_;  // filtered state of the last step
+  Eigen::MatrixXd p_;
+  std::vector<int> gated_streak_;         // per camera, consecutive gated measurements
+  int gated_streak_all_ = 0;              // consecutive gated measurements, any camera
+  std::vector<PixelMeasurement> buffer_;  // initialisation buffer / recent gated
+  int segment_ = -1;
+
+  std::vector<kalman::Step> steps_;
+  std::vector<FusedState> filtered_;
+  FilterStats stats_;
+};
+
+// Sorts (stable, by t) and feeds all measurements; filtered and smoothed
+// tracks. Throws as StereoFilter does.
+struct FusionResult {
+  std::vector<FusedState> filtered, smoothed;
+  FilterStats stats;
+};
+FusionResult FuseOffline(const std::vector<const camera::Camera*>& cameras,
+                         const std::vector<std::string>& names,
+                         std::vector<PixelMeasurement> measurements, const FilterOptions& opts);
+
+}  // namespace deptrack::fusion

@@ -1,0 +1,348 @@
+#include "deptrack/fusion/filter.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "deptrack/core/error.hpp"
+#include "deptrack/triangulate/triangulate.hpp"
+
+namespace deptrack::fusion {
+namespace {
+
+bool Positive(double v) { return std::isfinite(v) && v > 0.0; }
+
+// Measurements older than this before the newest are dropped from the
+// initialisation buffer: only the latest sample of each camera and the one
+// before it are ever used.
+constexpr std::size_t kMaxBuffer = 64;
+
+void AddName(std::string& joined, const std::string& name) {
+  std::size_t pos = 0;
+  while (pos <= joined.size()) {  // already listed?
+    const std::size_t end = std::min(joined.find('+', pos), joined.size());
+    if (joined.compare(pos, end - pos, name) == 0 && end - pos == name.size()) return;
+    pos = end + 1;
+  }
+  joined += (joined.empty() ? "" : "+") + name;
+}
+
+}  // namespace
+
+std::string_view ToString(MotionModel m) {
+  return m == MotionModel::kConstantVelocity ? "cv" : "ca";
+}
+
+std::string_view ToString(Outcome o) {
+  switch (o) {
+    case Outcome::kBuffered:
+      return "buffered";
+    case Outcome::kInitialised:
+      return "initialised";
+    case Outcome::kAccepted:
+      return "accepted";
+    case Outcome::kGated:
+      return "gated";
+    case Outcome::kReset:
+      return "reset";
+  }
+  return "?";
+}
+
+std::string FilterOptions::Validate() const {
+  if (model != MotionModel::kConstantVelocity && model != MotionModel::kConstantAcceleration)
+    return "model must be constant velocity or constant acceleration";
+  if (!Positive(accel_psd)) return fmt::format("accel_psd must be > 0 m²/s³ (is {})", accel_psd);
+  if (!Positive(jerk_psd)) return fmt::format("jerk_psd must be > 0 m²/s⁵ (is {})", jerk_psd);
+  if (!(gate_chi2 > 0.0)) return fmt::format("gate_chi2 must be > 0 (is {})", gate_chi2);
+  if (max_consecutive_gated < 1)
+    return fmt::format("max_consecutive_gated must be >= 1 (is {})", max_consecutive_gated);
+  if (!Positive(max_coast_s)) return fmt::format("max_coast_s must be > 0 s (is {})", max_coast_s);
+  if (!Positive(init_max_dt_s))
+    return fmt::format("init_max_dt_s must be > 0 s (is {})", init_max_dt_s);
+  if (!Positive(init_velocity_sigma_mps))
+    return fmt::format("init_velocity_sigma_mps must be > 0 (is {})", init_velocity_sigma_mps);
+  if (!Positive(init_accel_sigma_mps2))
+    return fmt::format("init_accel_sigma_mps2 must be > 0 (is {})", init_accel_sigma_mps2);
+  if (!(init_min_angle_deg >= 0.0 && init_min_angle_deg < 90.0))
+    return fmt::format("init_min_angle_deg must be in [0, 90) (is {})", init_min_angle_deg);
+  return "";
+}
+
+StereoFilter::StereoFilter(std::vector<const camera::Camera*> cameras,
+                           std::vector<std::string> camera_names, const FilterOptions& opts)
+    : cameras_(std::move(cameras)), names_(std::move(camera_names)), opts_(opts) {
+  if (const std::string msg = opts_.Validate(); !msg.empty())
+    throw ConfigError("fusion filter: " + msg);
+  if (cameras_.size() < 2)
+    throw ConfigError(
+        fmt::format("fusion filter: need at least two cameras (have {})", cameras_.size()));
+  if (names_.size() != cameras_.size())
+    throw ConfigError(fmt::format("fusion filter: {} cameras but {} camera names", cameras_.size(),
+                                  names_.size()));
+  for (std::size_t i = 0; i < cameras_.size(); ++i) {
+    if (cameras_[i] == nullptr)
+      throw ConfigError(fmt::format("fusion filter: camera {} ('{}') is null", i, names_[i]));
+  }
+  n_ = kalman::StateSize(opts_.model);
+  gated_streak_.assign(cameras_.size(), 0);
+}
+
+const std::vector<FusedState>& StereoFilter::Filtered() const { return filtered_; }
+
+std::optional<FusedState> StereoFilter::Current() const {
+  if (!tracking_ || filtered_.empty()) return std::nullopt;
+  return filtered_.back();
+}
+
+FusedState StereoFilter::MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p,
+                                   TimeNs t) const {
+  FusedState s;
+  s.t = t;
+  s.p_enu_m = x.head<3>();
+  s.v_enu_mps = x.segment<3>(3);
+  s.p_cov_m2 = p.block<3, 3>(0, 0);
+  s.v_cov = p.block<3, 3>(3, 3);
+  s.segment = segment_;
+  return s;
+}
+
+void StereoFilter::EndTrack() {
+  tracking_ = false;
+  ++stats_.resets;
+  std::fill(gated_streak_.begin(), gated_streak_.end(), 0);
+  gated_streak_all_ = 0;
+}
+
+bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
+  // The newest sample is m; every other camera's latest sample is no later.
+  // Triangulate at that other sample's time t_o, m's camera interpolated to
+  // t_o between its previous sample and m when they bracket t_o closely
+  // enough, else taken as is when within init_max_dt_s.
+  const TimeNs max_dt = FromSeconds(opts_.init_max_dt_s);
+  const PixelMeasurement* prev_same = nullptr;
+  for (auto it = buffer_.rbegin(); it != buffer_.rend(); ++it) {
+    if (it->camera == m.camera && it->t < m.t) {
+      prev_same = &*it;
+      break;
+    }
+  }
+  for (std::size_t c = 0; c < cameras_.size(); ++c) {
+    if (static_cast<int>(c) == m.camera) continue;
+    const PixelMeasurement* other = nullptr;
+    for (auto it = buffer_.rbegin(); it != buffer_.rend(); ++it) {
+      if (it->camera == static_cast<int>(c)) {
+        other = &*it;
+        break;
+      }
+    }
+    if (other == nullptr || m.t - other->t > max_dt) continue;
+    Eigen::Vector2d px = m.px;
+    double sigma = m.sigma_px;
+    bool interpolated = false;
+    if (prev_same != nullptr && prev_same->t <= other->t && other->t - prev_same->t <= max_dt &&
+        m.t > prev_same->t) {
+      const double w =
+          static_cast<double>(other->t - prev_same->t) / static_cast<double>(m.t - prev_same->t);
+      px = (1.0 - w) * prev_same->px + w * m.px;
+      sigma = std::max(prev_same->sigma_px, m.sigma_px);
+      interpolated = true;
+    }
+    const std::vector<triangulate::View> views = {
+        {cameras_[c], other->px, other->sigma_px, names_[c]},
+        {cameras_[m.camera], px, sigma, names_[m.camera]}};
+    const triangulate::Estimate e = triangulate::Triangulate(views, triangulate::Method::kOptimal);
+    if (!e.ok() || !e.has_covariance || e.intersection_angle_deg < opts_.init_min_angle_deg)
+      continue;
+    // A new segment at t_o: position and its covariance from the
+    // triangulation, velocity (and acceleration) from the broad prior.
+    const TimeNs t0 = interpolated ? other->t : m.t;
+    ++segment_;
+    ++stats_.segments;
+    stats_.initialised_with += interpolated ? 3 : 2;
+    x_ = Eigen::VectorXd::Zero(n_);
+    x_.head<3>() = e.p_enu_m;
+    p_ = Eigen::MatrixXd::Zero(n_, n_);
+    p_.block<3, 3>(0, 0) = e.covariance_enu_m2;
+    p_.block<3, 3>(3, 3) =
+        opts_.init_velocity_sigma_mps * opts_.init_velocity_sigma_mps * Eigen::Matrix3d::Identity();
+    if (n_ == 9) {
+      p_.block<3, 3>(6, 6) =
+          opts_.init_accel_sigma_mps2 * opts_.init_accel_sigma_mps2 * Eigen::Matrix3d::Identity();
+    }
+    kalman::Step step;
+    step.t = t0;
+    step.first = true;
+    step.x_pred = step.x_filt = x_;
+    step.p_pred = step.p_filt = p_;
+    step.transition = Eigen::MatrixXd::Identity(n_, n_);
+    steps_.push_back(std::move(step));
+    FusedState s = MakeState(x_, p_, t0);
+    s.n_updates = 2;
+    AddName(s.cameras, names_[c]);
+    AddName(s.cameras, names_[m.camera]);
+    filtered_.push_back(s);
+    tracking_ = true;
+    buffer_.clear();
+    std::fill(gated_streak_.begin(), gated_streak_.end(), 0);
+    gated_streak_all_ = 0;
+    return true;
+  }
+  return false;
+}
+
+Outcome StereoFilter::Add(const PixelMeasurement& m) {
+  if (m.camera < 0 || m.camera >= static_cast<int>(cameras_.size()))
+    throw InputError(fmt::format("fusion: measurement at {} has camera index {} (have {} cameras)",
+                                 FormatUtc(m.t, TimeBase::kUnixEpoch), m.camera, cameras_.size()));
+  if (!std::isfinite(m.px.x()) || !std::isfinite(m.px.y()))
+    throw InputError(fmt::format("fusion: {} measurement at frame {} has a non-finite pixel",
+                                 names_[m.camera], m.frame));
+  if (!Positive(m.sigma_px))
+    throw InputError(fmt::format("fusion: {} measurement at frame {} has sigma_px {} (must be > 0)",
+                                 names_[m.camera], m.frame, m.sigma_px));
+  if (any_ && m.t < last_t_)
+    throw InputError(
+        fmt::format("fusion: {} measurement at frame {} is {:.6f} s earlier than the previous one; "
+                    "measurements must come in non-decreasing time",
+                    names_[m.camera], m.frame, ToSeconds(last_t_ - m.t)));
+  any_ = true;
+  last_t_ = m.t;
+  ++stats_.measurements;
+
+  const auto buffer = [&] {
+    buffer_.push_back(m);
+    // Only the newest few samples per camera matter (see TryInitialise).
+    const TimeNs keep = FromSeconds(4.0 * opts_.init_max_dt_s);
+    std::erase_if(buffer_, [&](const PixelMeasurement& b) { return m.t - b.t > keep; });
+    if (buffer_.size() > kMaxBuffer)
+      buffer_.erase(buffer_.begin(),
+                    buffer_.begin() + static_cast<std::ptrdiff_t>(buffer_.size() - kMaxBuffer));
+  };
+
+  if (!tracking_) {
+    const bool ok = TryInitialise(m);
+    if (!ok) buffer();
+    return ok ? Outcome::kInitialised : Outcome::kBuffered;
+  }
+
+  const kalman::Step& last = steps_.back();
+  if (ToSeconds(m.t - last.t) > opts_.max_coast_s) {
+    EndTrack();
+    buffer_.clear();  // everything in it is older than the coast limit
+    buffer();
+    return Outcome::kReset;
+  }
+
+  // Predict to m.t (a new step), or update the current step again when m
+  // has the same time stamp (another camera's frame at the same instant).
+  const bool new_step = m.t > last.t;
+  Eigen::VectorXd x = x_;
+  Eigen::MatrixXd p = p_;
+  Eigen::MatrixXd f;
+  if (new_step) {
+    const double dt = ToSeconds(m.t - last.t);
+    f = kalman::Transition(opts_.model, dt);
+    const double psd =
+        opts_.model == MotionModel::kConstantVelocity ? opts_.accel_psd : opts_.jerk_psd;
+    x = f * x_;
+    p = f * p_ * f.transpose() + kalman::ProcessNoise(opts_.model, dt, psd);
+  }
+  const Eigen::VectorXd x_pred = x;
+  const Eigen::MatrixXd p_pred = p;
+
+  const camera::Camera& cam = *cameras_[m.camera];
+  const Eigen::Vector3d pos = x.head<3>();
+  const std::optional<Eigen::Vector2d> h = cam.Project(pos);
+  bool accepted = false;
+  if (h) {
+    Eigen::MatrixXd jac = Eigen::MatrixXd::Zero(2, n_);
+    jac.leftCols<3>() = cam.ProjectionJacobian(pos);
+    const Eigen::MatrixXd r = m.sigma_px * m.sigma_px * Eigen::Matrix2d::Identity();
+    const double d2 = kalman::Update(x, p, m.px, *h, jac, r, opts_.gate_chi2);
+    accepted = d2 <= opts_.gate_chi2;
+  }
+
+  if (!accepted) {
+    ++stats_.gated;
+    ++gated_streak_[m.camera];
+    ++gated_streak_all_;
+    buffer();
+    const int n_cam = static_cast<int>(cameras_.size());
+    const bool all_cameras = std::all_of(gated_streak_.begin(), gated_streak_.end(),
+                                         [&](int s) { return s >= opts_.max_consecutive_gated; });
+    if (all_cameras || gated_streak_all_ >= opts_.max_consecutive_gated * n_cam) {
+      // The track has been lost (or has locked onto something else): start
+      // again from the recent measurements, which the gate rejected.
+      EndTrack();
+      TryInitialise(m);
+      return Outcome::kReset;
+    }
+    return Outcome::kGated;
+  }
+
+  ++stats_.accepted;
+  gated_streak_[m.camera] = 0;
+  gated_streak_all_ = 0;
+  buffer_.clear();
+  x_ = x;
+  p_ = p;
+  if (new_step) {
+    kalman::Step step;
+    step.t = m.t;
+    step.first = false;
+    step.x_pred = x_pred;
+    step.p_pred = p_pred;
+    step.x_filt = x;
+    step.p_filt = p;
+    step.transition = std::move(f);
+    steps_.push_back(std::move(step));
+    FusedState s = MakeState(x, p, m.t);
+    s.n_updates = 1;
+    s.cameras = names_[m.camera];
+    filtered_.push_back(std::move(s));
+  } else {
+    steps_.back().x_filt = x;
+    steps_.back().p_filt = p;
+    FusedState& s = filtered_.back();
+    const int n_updates = s.n_updates + 1;
+    std::string cams = s.cameras;
+    s = MakeState(x, p, m.t);
+    s.n_updates = n_updates;
+    AddName(cams, names_[m.camera]);
+    s.cameras = std::move(cams);
+  }
+  return Outcome::kAccepted;
+}
+
+std::vector<FusedState> StereoFilter::Smoothed() const {
+  const kalman::Smoothed sm = kalman::RtsSmooth(steps_);
+  std::vector<FusedState> out;
+  out.reserve(steps_.size());
+  for (std::size_t k = 0; k < steps_.size(); ++k) {
+    FusedState s = filtered_[k];
+    s.p_enu_m = sm.x[k].head<3>();
+    s.v_enu_mps = sm.x[k].segment<3>(3);
+    s.p_cov_m2 = sm.p[k].block<3, 3>(0, 0);
+    s.v_cov = sm.p[k].block<3, 3>(3, 3);
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+FusionResult FuseOffline(const std::vector<const camera::Camera*>& cameras,
+                         const std::vector<std::string>& names,
+                         std::vector<PixelMeasurement> measurements, const FilterOptions& opts) {
+  std::stable_sort(measurements.begin(), measurements.end(),
+                   [](const PixelMeasurement& a, const PixelMeasurement& b) { return a.t < b.t; });
+  StereoFilter filter(cameras, names, opts);
+  for (const PixelMeasurement& m : measurements) filter.Add(m);
+  FusionResult r;
+  r.filtered = filter.Filtered();
+  r.smoothed = filter.Smoothed();
+  r.stats = filter.stats();
+  return r;
+}
+
+}  // namespace deptrack::fusion

@@ -1,0 +1,93 @@
+// Pure Kalman filter pieces: motion models, the Joseph-form update and the
+// Rauch-Tung-Striebel smoother.
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <cassert>
+
+#include "deptrack/fusion/filter.hpp"
+
+namespace deptrack::fusion::kalman {
+
+int StateSize(MotionModel m) { return m == MotionModel::kConstantVelocity ? 6 : 9; }
+
+Eigen::MatrixXd Transition(MotionModel m, double dt_s) {
+  const int n = StateSize(m);
+  Eigen::MatrixXd f = Eigen::MatrixXd::Identity(n, n);
+  const Eigen::Matrix3d i3 = Eigen::Matrix3d::Identity();
+  f.block<3, 3>(0, 3) = dt_s * i3;
+  if (m == MotionModel::kConstantAcceleration) {
+    f.block<3, 3>(0, 6) = 0.5 * dt_s * dt_s * i3;
+    f.block<3, 3>(3, 6) = dt_s * i3;
+  }
+  return f;
+}
+
+Eigen::MatrixXd ProcessNoise(MotionModel m, double dt_s, double psd) {
+  // Integral over the step of F(τ) G q Gᵀ F(τ)ᵀ for white noise driving the
+  // highest derivative; per axis, the axes are independent.
+  const double t = dt_s, t2 = t * t, t3 = t2 * t;
+  const int k = m == MotionModel::kConstantVelocity ? 2 : 3;
+  Eigen::Matrix3d axis = Eigen::Matrix3d::Zero();
+  if (k == 2) {
+    axis(0, 0) = t3 / 3.0;
+    axis(0, 1) = axis(1, 0) = t2 / 2.0;
+    axis(1, 1) = t;
+  } else {
+    const double t4 = t3 * t, t5 = t4 * t;
+    axis << t5 / 20.0, t4 / 8.0, t3 / 6.0,  //
+        t4 / 8.0, t3 / 3.0, t2 / 2.0,       //
+        t3 / 6.0, t2 / 2.0, t;
+  }
+  const int n = 3 * k;
+  Eigen::MatrixXd q = Eigen::MatrixXd::Zero(n, n);
+  for (int a = 0; a < k; ++a) {
+    for (int b = 0; b < k; ++b) {
+      q.block<3, 3>(3 * a, 3 * b) = psd * axis(a, b) * Eigen::Matrix3d::Identity();
+    }
+  }
+  return q;
+}
+
+double Update(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
+              const Eigen::VectorXd& h, const Eigen::MatrixXd& jac, const Eigen::MatrixXd& r,
+              double gate) {
+  const Eigen::VectorXd nu = z - h;
+  const Eigen::MatrixXd pht = p * jac.transpose();
+  const Eigen::MatrixXd s = jac * pht + r;
+  const Eigen::LLT<Eigen::MatrixXd> llt(s);
+  if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
+  const double d2 = nu.dot(llt.solve(nu));
+  if (gate > 0.0 && !(d2 <= gate)) return d2;
+  const Eigen::MatrixXd k = llt.solve(pht.transpose()).transpose();  // P Hᵀ S⁻¹
+  x += k * nu;
+  // Joseph form: stays symmetric positive definite with an imperfect gain.
+  const Eigen::MatrixXd ikh = Eigen::MatrixXd::Identity(x.size(), x.size()) - k * jac;
+  p = ikh * p * ikh.transpose() + k * r * k.transpose();
+  p = 0.5 * (p + p.transpose()).eval();
+  return d2;
+}
+
+Smoothed RtsSmooth(const std::vector<Step>& steps) {
+  Smoothed out;
+  out.x.resize(steps.size());
+  out.p.resize(steps.size());
+  for (size_t j = steps.size(); j-- > 0;) {
+    const Step& s = steps[j];
+    const bool last_of_segment = j + 1 == steps.size() || steps[j + 1].first;
+    if (last_of_segment) {
+      out.x[j] = s.x_filt;
+      out.p[j] = s.p_filt;
+      continue;
+    }
+    const Step& next = steps[j + 1];
+    // C = P_f Fᵀ P_p⁻¹, computed as (P_p⁻¹ F P_f)ᵀ with P_p symmetric.
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(next.p_pred);
+    const Eigen::MatrixXd c = ldlt.solve(next.transition * s.p_filt).transpose();
+    out.x[j] = s.x_filt + c * (out.x[j + 1] - next.x_pred);
+    Eigen::MatrixXd p = s.p_filt + c * (out.p[j + 1] - next.p_pred) * c.transpose();
+    out.p[j] = 0.5 * (p + p.transpose());
+  }
+  return out;
+}
+
+}  // namespace deptrack::fusion::kalman

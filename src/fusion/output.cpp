@@ -1,0 +1,67 @@
+#include "deptrack/fusion/output.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <system_error>
+
+#include "deptrack/core/error.hpp"
+
+namespace deptrack::fusion {
+
+std::string FusedCsvHeader() {
+  return "utc,e_m,n_m,u_m,lat_deg,lon_deg,h_ellipsoid_m,along_m,cross_m,height_above_runway_m,"
+         "sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,segment,cameras,status";
+}
+
+std::string FusedCsv(const std::vector<FusedState>& states, const geo::LocalFrame& frame,
+                     const geo::RunwayFrame& runway, TimeBase base, std::string_view kind) {
+  if (kind != "filtered" && kind != "smoothed")
+    throw InputError(
+        fmt::format("fused CSV: kind must be 'filtered' or 'smoothed' (is '{}')", kind));
+  std::string out = FusedCsvHeader() + "\n";
+  for (const FusedState& s : states) {
+    const Eigen::Vector3d& p = s.p_enu_m;
+    const geo::Lla lla = frame.LlaFromEnu(p);
+    const geo::RunwayCoords rc = runway.FromEnu(p);
+    // A covariance diagonal can only be negative by rounding; clamp to 0.
+    const auto sigma = [&](int i) { return std::sqrt(std::max(0.0, s.p_cov_m2(i, i))); };
+    // Same precision as the points CSV: millimetres, 1e-9 degrees.
+    out += fmt::format(
+        "{},{:.3f},{:.3f},{:.3f},{:.9f},{:.9f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},"
+        "{:.3f},{:.3f},{:.3f},{},{},{}\n",
+        FormatUtc(s.t, base), p.x(), p.y(), p.z(), lla.lat_deg, lla.lon_deg, lla.h_ellipsoid_m,
+        rc.along_m, rc.cross_m, rc.height_m, sigma(0), sigma(1), sigma(2), s.v_enu_mps.x(),
+        s.v_enu_mps.y(), s.v_enu_mps.z(), s.segment, s.cameras, kind);
+  }
+  return out;
+}
+
+void WriteFusedCsv(const std::string& path, const std::vector<FusedState>& states,
+                   const geo::LocalFrame& frame, const geo::RunwayFrame& runway, TimeBase base,
+                   std::string_view kind) {
+  const std::string text = FusedCsv(states, frame, runway, base, kind);
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw InputError(path + ": cannot open " + tmp + " for writing");
+    out << text;
+    out.flush();
+    if (!out) {
+      std::error_code ignored;
+      std::filesystem::remove(tmp, ignored);
+      throw InputError(path + ": write failed");
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::error_code ignored;
+    std::filesystem::remove(tmp, ignored);
+    throw InputError(path + ": cannot replace with " + tmp + ": " + ec.message());
+  }
+}
+
+}  // namespace deptrack::fusion
