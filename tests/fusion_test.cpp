@@ -1,0 +1,503 @@
+// Stereo fusion filter and smoother: a simulated KOKC departure seen by the
+// nominal camera pair with unsynchronised 15 Hz frames, against the exact
+// trajectory; the RTS smoother against batch least squares on a linear toy
+// problem; gating, resets, bad input, and the fused CSV.
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <cmath>
+#include <random>
+#include <set>
+#include <sstream>
+
+#include "deptrack/analysis/evaluate.hpp"
+#include "deptrack/core/error.hpp"
+#include "deptrack/fusion/filter.hpp"
+#include "deptrack/fusion/output.hpp"
+#include "deptrack/plan/plan.hpp"
+#include "deptrack/sim/flight.hpp"
+#include "deptrack/site/site.hpp"
+#include "deptrack/triangulate/output.hpp"
+#include "deptrack/triangulate/pairing.hpp"
+#include "support/support.hpp"
+
+namespace deptrack::fusion {
+namespace {
+
+constexpr double kSigmaPx = 0.5;
+
+// The KOKC nominal pair watching a 3 % climb-out; the remote camera's frames
+// are 23 ms after the master's.
+struct KokcRun {
+  site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  std::vector<camera::Pinhole> cams;
+  std::vector<std::string> names;
+  std::vector<sim::StateEnu> states;
+  std::vector<io::Track2d> tracks;
+
+  std::vector<const camera::Camera*> ptrs() const {
+    std::vector<const camera::Camera*> p;
+    for (const auto& c : cams) p.push_back(&c);
+    return p;
+  }
+  std::vector<PixelMeasurement> Measurements() const {
+    std::vector<PixelMeasurement> m;
+    for (size_t c = 0; c < tracks.size(); ++c) {
+      for (const auto& o : tracks[c].obs)
+        m.push_back({o.t, static_cast<int>(c), o.px, kSigmaPx, o.frame});
+    }
+    std::stable_sort(m.begin(), m.end(), [](const auto& a, const auto& b) { return a.t < b.t; });
+    return m;
+  }
+  Eigen::Vector3d Truth(TimeNs t) const { return sim::InterpolateState(states, t).p_enu_m; }
+};
+
+KokcRun MakeRun(double duration_s = 60.0) {
+  KokcRun r;
+  sim::DepartureOptions d;
+  d.t0 = FromSeconds(1374838153.0);
+  d.climb_gradient = 0.03;
+  d.duration_s = duration_s;
+  d.seed = 9;
+  r.states = sim::SimulateDeparture(r.site.Runway(), d);
+  uint64_t seed = 200;
+  for (const site::CameraInstall& c : r.site.cameras) {
+    r.cams.push_back(plan::MakeNominalCamera(r.site, c.name));
+    r.names.push_back(c.name);
+    sim::ObservationOptions o;
+    o.rate_hz = 15;
+    o.phase = c.name == "remote" ? 23'000'000 : 0;
+    o.pixel_sigma_px = kSigmaPx;
+    o.seed = ++seed;
+    r.tracks.push_back(sim::ObserveTrack(r.cams.back(), plan::NominalImageSize(r.site, c.name),
+                                         r.states, o, c.name));
+  }
+  return r;
+}
+
+const KokcRun& SharedRun() {
+  static const KokcRun run = MakeRun();
+  return run;
+}
+
+double Nees(const FusedState& s, const Eigen::Vector3d& truth) {
+  const Eigen::Vector3d e = s.p_enu_m - truth;
+  return e.dot(s.p_cov_m2.ldlt().solve(e));
+}
+
+TEST(Fusion, SmoothedTrackIsFarBetterThanRawTriangulation) {
+  const KokcRun& run = SharedRun();
+  ASSERT_GT(run.tracks[0].obs.size(), 300u);
+  ASSERT_GT(run.tracks[1].obs.size(), 300u);
+  const FusionResult res = FuseOffline(run.ptrs(), run.names, run.Measurements(), FilterOptions{});
+  EXPECT_EQ(res.stats.segments, 1);
+  EXPECT_EQ(res.stats.resets, 0);
+  EXPECT_LE(res.stats.gated, 3);  // no outliers in the data: only the gate's false alarms
+  ASSERT_EQ(res.filtered.size(), res.smoothed.size());
+  // Unsynchronised cameras: one state per measurement time.
+  EXPECT_EQ(static_cast<std::int64_t>(res.filtered.size()),
+            res.stats.accepted + 1);  // +1: the initial triangulation
+
+  // Raw per-frame optimal triangulation at paired instants, over the same span.
+  const auto paired = triangulate::PairByTime(run.tracks);
+  const auto rows =
+      triangulate::TriangulateInstants(paired, run.ptrs(), triangulate::Method::kOptimal, kSigmaPx);
+  double raw2 = 0, smooth2 = 0, filt2 = 0;
+  int n_raw = 0;
+  for (const auto& r : rows) {
+    if (!r.estimate || !r.estimate->ok()) continue;
+    raw2 += (r.estimate->p_enu_m - run.Truth(r.t)).squaredNorm();
+    ++n_raw;
+  }
+  ASSERT_GT(n_raw, 300);
+  for (size_t k = 0; k < res.smoothed.size(); ++k) {
+    smooth2 += (res.smoothed[k].p_enu_m - run.Truth(res.smoothed[k].t)).squaredNorm();
+    filt2 += (res.filtered[k].p_enu_m - run.Truth(res.filtered[k].t)).squaredNorm();
+  }
+  const double raw_rms = std::sqrt(raw2 / n_raw);
+  const double smooth_rms = std::sqrt(smooth2 / static_cast<double>(res.smoothed.size()));
+  const double filt_rms = std::sqrt(filt2 / static_cast<double>(res.filtered.size()));
+  EXPECT_LT(filt_rms, 0.8 * raw_rms) << "raw " << raw_rms << " filtered " << filt_rms;
+  EXPECT_LT(smooth_rms, 0.4 * raw_rms) << "raw " << raw_rms << " smoothed " << smooth_rms;
+  // The smoother's covariance is no larger than the filter's.
+  for (size_t k = 0; k < res.smoothed.size(); ++k) {
+    EXPECT_LE(res.smoothed[k].p_cov_m2.trace(), res.filtered[k].p_cov_m2.trace() * (1 + 1e-9));
+  }
+}
+
+TEST(Fusion, InitialisesFromATriangulationOfBothCameras) {
+  const KokcRun& run = SharedRun();
+  StereoFilter f(run.ptrs(), run.names, FilterOptions{});
+  const auto meas = run.Measurements();
+  EXPECT_EQ(f.Add(meas[0]), Outcome::kBuffered);
+  EXPECT_FALSE(f.Current().has_value());
+  Outcome o = Outcome::kBuffered;
+  size_t k = 1;
+  for (; k < meas.size() && o == Outcome::kBuffered; ++k) o = f.Add(meas[k]);
+  ASSERT_EQ(o, Outcome::kInitialised);
+  // The master sees the aircraft first; the remote's first or second frame
+  // completes a pair (its frames are 23 ms after the master's).
+  const size_t first_remote = static_cast<size_t>(
+      std::find_if(meas.begin(), meas.end(), [](const auto& x) { return x.camera == 1; }) -
+      meas.begin());
+  EXPECT_GT(first_remote, 1u);
+  EXPECT_LE(k, first_remote + 3);
+  const auto cur = f.Current();
+  ASSERT_TRUE(cur.has_value());
+  EXPECT_EQ(cur->cameras, "master+remote");
+  EXPECT_EQ(cur->segment, 0);
+  // The triangulated position, within its covariance; velocity from the prior.
+  EXPECT_LT(Nees(*cur, run.Truth(cur->t)), 16.3);  // χ²(3) p 0.001
+  EXPECT_NEAR(std::sqrt(cur->v_cov(0, 0)), FilterOptions{}.init_velocity_sigma_mps, 1e-9);
+  EXPECT_GT(cur->p_cov_m2(1, 1), 0.01);
+  EXPECT_EQ(f.stats().segments, 1);
+}
+
+TEST(Fusion, FilteredCovarianceIsConsistent) {
+  const KokcRun& run = SharedRun();
+  for (const MotionModel model :
+       {MotionModel::kConstantVelocity, MotionModel::kConstantAcceleration}) {
+    FilterOptions o;
+    o.model = model;
+    const FusionResult res = FuseOffline(run.ptrs(), run.names, run.Measurements(), o);
+    double nees = 0, within = 0;
+    for (const FusedState& s : res.filtered) {
+      const double e = Nees(s, run.Truth(s.t));
+      nees += e;
+      within += e < 11.34;  // χ²(3) p 0.01
+    }
+    const double n = static_cast<double>(res.filtered.size());
+    EXPECT_GT(nees / n, 2.0) << ToString(model);  // 3 expected
+    EXPECT_LT(nees / n, 4.5) << ToString(model);
+    EXPECT_GT(within / n, 0.95) << ToString(model);
+  }
+}
+
+TEST(Fusion, OneCameraAloneStillUpdatesTheTrack) {
+  KokcRun run = MakeRun();
+  const TimeNs t_off = run.tracks[0].obs[200].t, t_on = t_off + kNsPerSecond;
+  std::erase_if(run.tracks[1].obs,
+                [&](const io::Observation2d& o) { return o.t >= t_off && o.t < t_on; });
+  const FusionResult res = FuseOffline(run.ptrs(), run.names, run.Measurements(), FilterOptions{});
+  EXPECT_EQ(res.stats.resets, 0);
+  int master_frames = 0;
+  for (const auto& o : run.tracks[0].obs) master_frames += o.t >= t_off && o.t < t_on;
+  int alone = 0;
+  double worst_nees = 0;
+  for (size_t k = 0; k < res.filtered.size(); ++k) {
+    const FusedState& s = res.filtered[k];
+    if (k > 0) {
+      EXPECT_LE(res.filtered[k].t - res.filtered[k - 1].t, kNsPerSecond / 15 + 1'000'000);
+    }
+    if (s.t < t_off || s.t >= t_on) continue;
+    EXPECT_EQ(s.cameras, "master");
+    ++alone;
+    const double err = (s.p_enu_m - run.Truth(s.t)).norm();
+    EXPECT_LT(err, 10.0);
+    worst_nees = std::max(worst_nees, Nees(s, run.Truth(s.t)));
+  }
+  EXPECT_EQ(alone, master_frames);  // every master frame of the stretch updated the track
+  EXPECT_GE(alone, 14);
+  EXPECT_LT(worst_nees, 25.0);
+}
+
+// Pixel direction in camera `cam` along which a point moves when it slides
+// along the other camera's ray: the epipolar line, where a centroid error
+// changes only the depth and triangulation cannot see it.
+Eigen::Vector2d EpipolarDirection(const camera::Camera& cam, const camera::Camera& other,
+                                  const Eigen::Vector3d& p) {
+  const Eigen::Vector3d along = (p - other.Center()).normalized();
+  const Eigen::Vector2d d = *cam.Project(p + 20.0 * along) - *cam.Project(p);
+  return d.normalized();
+}
+
+TEST(Fusion, GatesGrossErrorsAlongTheEpipolarLine) {
+  KokcRun run = MakeRun();
+  const auto cams = run.ptrs();
+  std::set<std::int64_t> bad_frames;
+  auto& remote = run.tracks[1].obs;
+  int unseen_by_triangulation = 0;
+  for (size_t k = 100; k < remote.size() - 50 && bad_frames.size() < 20; k += 9) {
+    const Eigen::Vector3d p = run.Truth(remote[k].t);
+    remote[k].px += 40.0 * EpipolarDirection(*cams[1], *cams[0], p);
+    bad_frames.insert(remote[k].frame);
+    // Triangulating it with the master's (exact-time) pixel: still "ok".
+    const auto e = triangulate::Triangulate({{cams[0], *cams[0]->Project(p), kSigmaPx, "master"},
+                                             {cams[1], remote[k].px, kSigmaPx, "remote"}},
+                                            triangulate::Method::kOptimal);
+    unseen_by_triangulation += e.ok();
+  }
+  ASSERT_EQ(bad_frames.size(), 20u);
+  EXPECT_GE(unseen_by_triangulation, 18);
+
+  StereoFilter f(cams, run.names, FilterOptions{});
+  int bad_gated = 0;
+  for (const PixelMeasurement& m : run.Measurements()) {
+    const Outcome o = f.Add(m);
+    if (m.camera == 1 && bad_frames.count(m.frame)) bad_gated += o == Outcome::kGated;
+  }
+  EXPECT_EQ(bad_gated, 20);
+  EXPECT_GE(f.stats().gated, 20);
+  EXPECT_LE(f.stats().gated, 23);
+  EXPECT_EQ(f.stats().resets, 0);
+  // The track is unharmed.
+  const auto sm = f.Smoothed();
+  double worst = 0;
+  for (const auto& s : sm) worst = std::max(worst, (s.p_enu_m - run.Truth(s.t)).norm());
+  EXPECT_LT(worst, 5.0);
+}
+
+TEST(Fusion, ResetsAndReinitialisesAfterAGapOrALostTrack) {
+  KokcRun run = MakeRun();
+  // A 6 s gap in both cameras (longer than max_coast_s = 5 s).
+  const TimeNs gap0 = run.tracks[0].obs[60].t, gap1 = gap0 + 6 * kNsPerSecond;
+  for (auto& t : run.tracks)
+    std::erase_if(t.obs, [&](const io::Observation2d& o) { return o.t >= gap0 && o.t < gap1; });
+  // Later both cameras jump 60 px right (locked onto something else) for 3 s.
+  const TimeNs jump0 = gap1 + 4 * kNsPerSecond, jump1 = jump0 + 3 * kNsPerSecond;
+  for (auto& t : run.tracks)
+    for (auto& o : t.obs)
+      if (o.t >= jump0 && o.t < jump1) o.px.x() += 60.0;
+  StereoFilter f(run.ptrs(), run.names, FilterOptions{});
+  std::vector<Outcome> outcomes;
+  for (const PixelMeasurement& m : run.Measurements()) outcomes.push_back(f.Add(m));
+  EXPECT_EQ(f.stats().resets, 3);  // gap, jump, jump back
+  EXPECT_EQ(f.stats().segments, 4);
+  EXPECT_EQ(std::count(outcomes.begin(), outcomes.end(), Outcome::kReset), 3);
+  const auto filtered = f.Filtered();
+  const auto smoothed = f.Smoothed();
+  ASSERT_EQ(filtered.size(), smoothed.size());
+  for (size_t k = 1; k < filtered.size(); ++k) {
+    EXPECT_GE(filtered[k].segment, filtered[k - 1].segment);
+    // Segments are smoothed separately: a segment's last state is its filtered one.
+    if (filtered[k].segment != filtered[k - 1].segment) {
+      EXPECT_EQ(smoothed[k - 1].p_enu_m, filtered[k - 1].p_enu_m);
+    }
+  }
+  EXPECT_EQ(filtered.back().segment, 3);
+  // The last segment tracks the aircraft again.
+  EXPECT_LT((smoothed.back().p_enu_m - run.Truth(smoothed.back().t)).norm(), 10.0);
+}
+
+TEST(Fusion, RejectsBadInputAndOptions) {
+  const KokcRun& run = SharedRun();
+  StereoFilter f(run.ptrs(), run.names, FilterOptions{});
+  PixelMeasurement m{FromSeconds(100.0), 0, {320, 240}, 0.5, 1};
+  f.Add(m);
+  PixelMeasurement earlier = m;
+  earlier.t -= 1'000'000;
+  EXPECT_THROW(f.Add(earlier), InputError);
+  PixelMeasurement bad = m;
+  bad.camera = 2;
+  EXPECT_THROW(f.Add(bad), InputError);
+  bad = m;
+  bad.sigma_px = 0;
+  EXPECT_THROW(f.Add(bad), InputError);
+  bad = m;
+  bad.px.x() = std::nan("");
+  EXPECT_THROW(f.Add(bad), InputError);
+  EXPECT_EQ(f.stats().measurements, 1);
+
+  const auto expect_config = [&](const FilterOptions& o, const char* field) {
+    EXPECT_NE(o.Validate().find(field), std::string::npos) << o.Validate();
+    EXPECT_THROW(StereoFilter(run.ptrs(), run.names, o), ConfigError);
+  };
+  FilterOptions o;
+  o.accel_psd = 0;
+  expect_config(o, "accel_psd");
+  o = {};
+  o.gate_chi2 = -1;
+  expect_config(o, "gate_chi2");
+  o = {};
+  o.max_consecutive_gated = 0;
+  expect_config(o, "max_consecutive_gated");
+  o = {};
+  o.init_max_dt_s = std::nan("");
+  expect_config(o, "init_max_dt_s");
+  EXPECT_TRUE(FilterOptions{}.Validate().empty());
+  EXPECT_THROW(StereoFilter({run.ptrs()[0]}, {"master"}, FilterOptions{}), ConfigError);
+  EXPECT_THROW(StereoFilter(run.ptrs(), {"master"}, FilterOptions{}), ConfigError);
+  EXPECT_THROW(StereoFilter({run.ptrs()[0], nullptr}, run.names, FilterOptions{}), ConfigError);
+}
+
+// --- The smoother on a linear-Gaussian problem ---------------------------------
+
+// Kalman filter + RTS on a 3-D constant-velocity model with direct position
+// measurements, irregular steps, compared with the exact solution: the
+// minimum of the joint negative log-likelihood of all states (prior,
+// process noise, measurements) and the inverse of its information matrix.
+TEST(Rts, EqualsBatchLeastSquaresOnALinearGaussianProblem) {
+  const MotionModel model = MotionModel::kConstantVelocity;
+  const int n = kalman::StateSize(model), steps = 25;
+  const double psd = 0.7;
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n01(0, 1);
+  std::uniform_real_distribution<double> dt_dist(0.02, 0.3);
+  Eigen::VectorXd m0(n);
+  m0 << 10, -20, 3, 1, 2, -0.5;
+  Eigen::MatrixXd p0 = Eigen::MatrixXd::Identity(n, n) * 4.0;
+  p0.bottomRightCorner(3, 3) *= 25.0;
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(3, n);
+  h.leftCols(3).setIdentity();
+  Eigen::MatrixXd r = Eigen::Matrix3d::Identity() * 0.3 * 0.3;
+  r(2, 2) = 0.1;
+
+  std::vector<double> dts(steps, 0.0);
+  std::vector<Eigen::VectorXd> z(steps);
+  Eigen::VectorXd x_true = m0;
+  for (int k = 0; k < steps; ++k) {
+    if (k > 0) {
+      dts[k] = dt_dist(rng);
+      x_true = kalman::Transition(model, dts[k]) * x_true;
+      x_true += Eigen::VectorXd::NullaryExpr(n, [&] { return 0.2 * n01(rng); });
+    }
+    z[k] = h * x_true + Eigen::Vector3d(0.3 * n01(rng), 0.3 * n01(rng), 0.3 * n01(rng));
+  }
+
+  std::vector<kalman::Step> kf;
+  for (int k = 0; k < steps; ++k) {
+    kalman::Step s;
+    if (k == 0) {
+      s.first = true;
+      s.x_pred = m0;
+      s.p_pred = p0;
+      s.transition = Eigen::MatrixXd::Identity(n, n);
+    } else {
+      s.first = false;
+      s.transition = kalman::Transition(model, dts[k]);
+      s.x_pred = s.transition * kf.back().x_filt;
+      s.p_pred = s.transition * kf.back().p_filt * s.transition.transpose() +
+                 kalman::ProcessNoise(model, dts[k], psd);
+    }
+    s.x_filt = s.x_pred;
+    s.p_filt = s.p_pred;
+    kalman::Update(s.x_filt, s.p_filt, z[k], h * s.x_filt, h, r);
+    kf.push_back(s);
+  }
+  const kalman::Smoothed sm = kalman::RtsSmooth(kf);
+
+  // Batch: information matrix and vector over all states.
+  const int big = n * steps;
+  Eigen::MatrixXd info = Eigen::MatrixXd::Zero(big, big);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(big);
+  const Eigen::MatrixXd p0i = p0.inverse(), ri = r.inverse();
+  info.block(0, 0, n, n) += p0i;
+  b.segment(0, n) += p0i * m0;
+  for (int k = 0; k < steps; ++k) {
+    info.block(n * k, n * k, n, n) += h.transpose() * ri * h;
+    b.segment(n * k, n) += h.transpose() * ri * z[k];
+    if (k == 0) continue;
+    const Eigen::MatrixXd f = kalman::Transition(model, dts[k]);
+    const Eigen::MatrixXd qi = kalman::ProcessNoise(model, dts[k], psd).inverse();
+    // (x_k - F x_{k-1})ᵀ Q⁻¹ (x_k - F x_{k-1})
+    info.block(n * k, n * k, n, n) += qi;
+    info.block(n * (k - 1), n * (k - 1), n, n) += f.transpose() * qi * f;
+    info.block(n * k, n * (k - 1), n, n) -= qi * f;
+    info.block(n * (k - 1), n * k, n, n) -= f.transpose() * qi;
+  }
+  const Eigen::VectorXd x_batch = info.ldlt().solve(b);
+  const Eigen::MatrixXd cov_batch = info.inverse();
+  for (int k = 0; k < steps; ++k) {
+    EXPECT_LT((sm.x[k] - x_batch.segment(n * k, n)).cwiseAbs().maxCoeff(), 1e-6) << k;
+    EXPECT_LT((sm.p[k] - cov_batch.block(n * k, n * k, n, n)).cwiseAbs().maxCoeff(), 1e-6) << k;
+  }
+  // The last smoothed state is the last filtered one, and smoothing helps.
+  EXPECT_LT((sm.x.back() - kf.back().x_filt).norm(), 1e-12);
+  EXPECT_LT(sm.p[steps / 2].trace(), kf[steps / 2].p_filt.trace());
+
+  // A second segment smooths on its own.
+  std::vector<kalman::Step> two = kf;
+  two.insert(two.end(), kf.begin(), kf.end());
+  const kalman::Smoothed sm2 = kalman::RtsSmooth(two);
+  for (int k = 0; k < steps; ++k) {
+    EXPECT_LT((sm2.x[k] - sm.x[k]).norm(), 1e-9);
+    EXPECT_LT((sm2.x[steps + k] - sm.x[k]).norm(), 1e-9);
+  }
+}
+
+TEST(Kalman, ProcessNoiseIsTheIntegralOfTheDrivingNoise) {
+  // For constant acceleration, Q(dt) = ∫₀^dt F(s) G q Gᵀ F(s)ᵀ ds; check by
+  // a midpoint sum, and that Q composes: F(b) Q(a) F(b)ᵀ + Q(b) = Q(a + b).
+  for (const MotionModel m : {MotionModel::kConstantVelocity, MotionModel::kConstantAcceleration}) {
+    const int n = kalman::StateSize(m);
+    const double a = 0.13, bb = 0.29, q = 1.7;
+    const Eigen::MatrixXd fb = kalman::Transition(m, bb);
+    const Eigen::MatrixXd composed =
+        fb * kalman::ProcessNoise(m, a, q) * fb.transpose() + kalman::ProcessNoise(m, bb, q);
+    EXPECT_LT((composed - kalman::ProcessNoise(m, a + bb, q)).cwiseAbs().maxCoeff(), 1e-12);
+    Eigen::MatrixXd g = Eigen::MatrixXd::Zero(n, 3);
+    g.bottomRows(3).setIdentity();
+    Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, n);
+    const int parts = 2000;
+    for (int i = 0; i < parts; ++i) {
+      const double s = (i + 0.5) * a / parts;
+      const Eigen::MatrixXd f = kalman::Transition(m, s);
+      sum += f * g * q * g.transpose() * f.transpose() * (a / parts);
+    }
+    EXPECT_LT((sum - kalman::ProcessNoise(m, a, q)).cwiseAbs().maxCoeff(), 1e-7);
+  }
+}
+
+// --- Output ------------------------------------------------------------------
+
+std::vector<std::string> SplitCsv(const std::string& line) {
+  std::vector<std::string> f;
+  std::stringstream ss(line);
+  std::string cell;
+  while (std::getline(ss, cell, ',')) f.push_back(cell);
+  if (!line.empty() && line.back() == ',') f.emplace_back();
+  return f;
+}
+
+TEST(FusedCsv, WritesEveryStateWithPositionSigmaAndVelocity) {
+  const KokcRun& run = SharedRun();
+  auto meas = run.Measurements();
+  meas.resize(200);
+  const FusionResult res = FuseOffline(run.ptrs(), run.names, meas, FilterOptions{});
+  ASSERT_GT(res.smoothed.size(), 100u);
+  const testing::TempDir dir;
+  const std::string path = (dir.path() / "fused.csv").string();
+  WriteFusedCsv(path, res.smoothed, run.site.Frame(), run.site.Runway(), TimeBase::kUnixEpoch,
+                "smoothed");
+  std::stringstream text(testing::ReadFile(path));
+  std::string line;
+  std::getline(text, line);
+  EXPECT_EQ(line, FusedCsvHeader());
+  const auto header = SplitCsv(line);
+  ASSERT_EQ(header.size(), 19u);
+  const auto col = [&](const char* name) {
+    return static_cast<size_t>(std::find(header.begin(), header.end(), name) - header.begin());
+  };
+  size_t k = 0;
+  while (std::getline(text, line)) {
+    ASSERT_LT(k, res.smoothed.size());
+    const auto f = SplitCsv(line);
+    ASSERT_EQ(f.size(), header.size()) << line;
+    const FusedState& s = res.smoothed[k];
+    EXPECT_EQ(ParseUtc(f[col("utc")])->t, s.t);
+    EXPECT_NEAR(std::stod(f[col("n_m")]), s.p_enu_m.y(), 6e-4);
+    EXPECT_NEAR(std::stod(f[col("sigma_n_m")]), std::sqrt(s.p_cov_m2(1, 1)), 6e-4);
+    EXPECT_NEAR(std::stod(f[col("vn_mps")]), s.v_enu_mps.y(), 6e-4);
+    const auto rc = run.site.Runway().FromEnu(s.p_enu_m);
+    EXPECT_NEAR(std::stod(f[col("height_above_runway_m")]), rc.height_m, 6e-4);
+    EXPECT_EQ(f[col("cameras")], s.cameras);
+    EXPECT_EQ(f[col("status")], "smoothed");
+    ++k;
+  }
+  EXPECT_EQ(k, res.smoothed.size());
+  // The evaluator finds its columns by name and rejects no row.
+  const auto back = analysis::ReadPointsCsv(path);
+  EXPECT_EQ(back.value.rows, static_cast<int>(res.smoothed.size()));
+  EXPECT_TRUE(back.rejected.empty());
+
+  EXPECT_THROW(WriteFusedCsv(path, res.smoothed, run.site.Frame(), run.site.Runway(),
+                             TimeBase::kUnixEpoch, "raw"),
+               InputError);
+  EXPECT_THROW(WriteFusedCsv((dir.path() / "no/such/dir/f.csv").string(), res.smoothed,
+                             run.site.Frame(), run.site.Runway(), TimeBase::kUnixEpoch, "filtered"),
+               InputError);
+}
+
+}  // namespace
+}  // namespace deptrack::fusion
