@@ -3,6 +3,8 @@
 // KOKC cameras' frames: every frame is tracked, outputs arrive in time
 // order, the 3-D track follows the truth, and a broken stream ends that
 // camera cleanly without losing what was tracked.
+#include "deptrack/pipeline/pipeline.hpp"
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -10,10 +12,10 @@
 #include <random>
 
 #include "deptrack/core/error.hpp"
-#include "deptrack/pipeline/pipeline.hpp"
 #include "deptrack/plan/plan.hpp"
 #include "deptrack/sim/flight.hpp"
 #include "deptrack/site/site.hpp"
+#include "deptrack/track/start_region.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::pipeline {
@@ -23,7 +25,7 @@ constexpr double kRateHz = 15.0;
 constexpr double kSpanM = 35.0;
 
 struct World {
-  site::Site site = site::LoadSite(test::RepoPath("config/kokc_17r.toml"));
+  site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
   camera::Pinhole master = plan::MakeNominalCamera(site, "master");
   camera::Pinhole remote = plan::MakeNominalCamera(site, "remote");
   camera::ImageSize image = plan::NominalImageSize(site, "master");
@@ -41,8 +43,9 @@ struct World {
     states = sim::SimulateDeparture(site.Runway(), o);
     for (const auto& s : states) {
       const auto a = master.Project(s.p_enu_m), b = remote.Project(s.p_enu_m);
-      if (site.Runway().FromEnu(s.p_enu_m).along_m > 600 && a && b && image.Contains(*a) &&
-          image.Contains(*b)) {
+      // From lift-off, when the aircraft rises into both images.
+      if (a && b && image.Contains(*a - Eigen::Vector2d(0, 10)) &&
+          image.Contains(*b - Eigen::Vector2d(0, 10)) && image.Contains(*a) && image.Contains(*b)) {
         t_begin = s.t;
         break;
       }
@@ -123,12 +126,14 @@ std::vector<CameraStream> Streams(int frames, int master_fail_after = -1) {
   s[0].name = "master";
   s[0].camera = &w.master;
   s[0].source = std::make_unique<DrawnSource>(w.master, w.image, 0, frames, master_fail_after);
+  s[0].tracker = track::WithRunwayStartRegion({}, w.master, w.image, w.site.Runway());
   // The remote camera's frames are exposed 23 ms later, and its clock runs
   // 0.1 s behind (stamp + 0.1 s = GPS): the pipeline must merge on GPS time.
   s[1].name = "remote";
   s[1].camera = &w.remote;
   s[1].clock_offset_s = 0.1;
   s[1].source = std::make_unique<DrawnSource>(w.remote, w.image, FromSeconds(0.023 - 0.1), frames);
+  s[1].tracker = track::WithRunwayStartRegion({}, w.remote, w.image, w.site.Runway());
   return s;
 }
 
@@ -146,7 +151,8 @@ TEST(Pipeline, TracksEveryFrameInTimeOrderAndFollowsTheTruth) {
     EXPECT_LE(c.frame_queue.high_water, 4u);
   }
   EXPECT_EQ(sink.out_of_order, 0);
-  EXPECT_EQ(static_cast<size_t>(sink.observations), r.tracks[0].obs.size() + r.tracks[1].obs.size());
+  EXPECT_EQ(static_cast<size_t>(sink.observations),
+            r.tracks[0].obs.size() + r.tracks[1].obs.size());
   EXPECT_GT(r.tracks[0].obs.size(), kFrames * 8u / 10);
   EXPECT_GT(r.tracks[1].obs.size(), kFrames * 8u / 10);
   ASSERT_GT(r.filtered.size(), static_cast<size_t>(kFrames));

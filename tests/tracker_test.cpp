@@ -133,6 +133,7 @@ TEST(Tracker, DetectsAMovingBlobAndLocatesItsCentroid) {
 TEST(Tracker, StampsTheMidpointOfTheTwoFramesWithoutBias) {
   const Scene scene({640, 480});
   TrackerOptions o;
+  o.silhouette = false;  // the difference blob's own measurement and stamp
   o.adaptive_gap = false;
   o.frame_gap = 4;
   const MovingEllipse fast{{40.0, 250.0}, {2.0, 0.0}};
@@ -258,7 +259,39 @@ TEST(Tracker, EndsTheTrackWhenTheAircraftLeavesTheImage) {
   EXPECT_EQ(tracker.stats().tracks_started, 1);
   EXPECT_EQ(tracker.stats().tracks_dropped, 1);
   EXPECT_FALSE(tracker.tracking());
-  for (const auto& obs : run.obs) EXPECT_LT(obs.px.x(), 320.0);
+  // No detection is reported beyond the edge (one cut by the edge coasts,
+  // and a coasting prediction may lie just outside).
+  for (const auto& obs : run.obs) {
+    if (obs.state == io::DetectionState::kDetected) {
+      EXPECT_LT(obs.px.x(), 320.0);
+    }
+  }
+}
+
+TEST(Tracker, SilhouetteIsMeasuredInTheNewerFrameAtItsStamp) {
+  // A large (resolved) aircraft: the difference blob sees only its leading
+  // and trailing edges; the silhouette gives its centroid at the newer
+  // frame's time.
+  const Scene scene({640, 480});
+  TrackerOptions o;
+  o.start_region = StartRegion::kFullFrame;
+  const MovingEllipse big{{150.0, 240.0}, {2.0, 0.3}, 40.0, 9.0};
+  Tracker tracker(scene.image(), o);
+  const FeedResult run = Feed(tracker, scene, 100, [&](int) { return std::vector{big}; });
+  int detected = 0;
+  double worst = 0;
+  for (std::size_t i = 0; i < run.obs.size(); ++i) {
+    const auto& obs = run.obs[i];
+    EXPECT_EQ(obs.t, kT0 + obs.frame * kFramePeriodNs);
+    if (obs.state != io::DetectionState::kDetected) continue;
+    ++detected;
+    worst = std::max(worst, (obs.px - big.At(obs.t)).norm());
+    // The area is the ellipse's (π a b, plus the anti-aliased rim cv::ellipse
+    // draws), not the difference blob's.
+    EXPECT_NEAR(obs.area_px, 3.14159 * 40 * 9, 0.15 * 3.14159 * 40 * 9);
+  }
+  EXPECT_GT(detected, 80);
+  EXPECT_LT(worst, 0.3);
 }
 
 TEST(Tracker, EndsTheTrackWhenTheBlobStaysBelowTheEndArea) {

@@ -38,9 +38,11 @@ analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& p
   t.camera = camera;
   for (const auto& s : r.value) {
     if (!s.truth)
-      throw InputError(path + ": has no truth columns (visible,u_true_px,v_true_px,area_true_px)"
-                              "; only a simulated video's sidecar has them");
-    t.frames.push_back({s.frame, s.utc, s.truth->visible, s.truth->px, s.truth->area_px});
+      throw InputError(path +
+                       ": has no truth columns (visible,u_true_px,v_true_px,area_true_px)"
+                       "; only a simulated video's sidecar has them");
+    t.frames.push_back(
+        {s.frame, s.utc, s.truth->visible, {s.truth->u_px, s.truth->v_px}, s.truth->area_px});
   }
   return t;
 }
@@ -72,9 +74,10 @@ int Run(const Options& o) {
       frame_truth.push_back(FrameTruth(name, path));
     }
     const auto te = analysis::EvaluateTracking(tracks, frame_truth, o.tracking);
-    fmt::print("\n2-D tracking against the per-frame truth (aircraft >= {:.0f} px in every "
-               "camera):\n{}",
-               o.tracking.min_area_px, analysis::FormatTracking(te));
+    fmt::print(
+        "\n2-D tracking against the per-frame truth (aircraft >= {:.0f} px in every "
+        "camera):\n{}",
+        o.tracking.min_area_px, analysis::FormatTracking(te));
   }
   return ev.n_points > 0 ? kExitOk : kExitDataErr;
 }

@@ -3,10 +3,10 @@
 // tracks and a summary.
 #include <fmt/core.h>
 #include <spdlog/spdlog.h>
+#include <toml++/toml.h>
 #include <unistd.h>
 
 #include <cstdio>
-#include <toml++/toml.hpp>
 
 #include "app/command.hpp"
 #include "deptrack/core/error.hpp"
@@ -28,6 +28,7 @@ struct Options {
   bool progress = false;
   bool no_progress = false;
   bool ignore_clock_offset = false;
+  bool configured_start_region = false;
 };
 
 void PrintProgress(const pipeline::Progress& p) {
@@ -61,14 +62,15 @@ int Run(const Options& o) {
     try {
       doc = toml::parse_file(o.tracker_config);
     } catch (const toml::parse_error& e) {
-      throw ConfigError(fmt::format("{}:{}: {}", o.tracker_config, e.source().begin.line,
-                                    e.description()));
+      throw ConfigError(
+          fmt::format("{}:{}: {}", o.tracker_config, e.source().begin.line, e.description()));
     }
     const auto* table = doc["tracker"].as_table();
     if (!table) throw ConfigError(o.tracker_config + ": no [tracker] table");
     ro.tracker = track::TrackerOptionsFromToml(*table, o.tracker_config);
   }
   ro.plane = video::ParsePlane(o.plane, "--plane");
+  ro.runway_start_region = !o.configured_start_region;
   ro.pipeline.realtime = o.realtime;
   ro.pipeline.pixel_sigma_px = o.pixel_sigma_px;
   ro.pipeline.frame_queue_capacity = o.queue_capacity;
@@ -76,10 +78,9 @@ int Run(const Options& o) {
   ro.apply_clock_offsets = !o.ignore_clock_offset;
   ro.out_dir = o.out;
   const bool show = o.progress || (!o.no_progress && isatty(STDERR_FILENO));
-  const auto r = pipeline::RunReplay(cals, site, ro,
-                                     show ? std::function<void(const pipeline::Progress&)>(
-                                                PrintProgress)
-                                          : nullptr);
+  const auto r = pipeline::RunReplay(
+      cals, site, ro,
+      show ? std::function<void(const pipeline::Progress&)>(PrintProgress) : nullptr);
   for (const std::string& w : r.raw.warnings) spdlog::warn("{}", w);
   fmt::print("{}", r.summary);
   for (const auto& f : r.files) fmt::print("wrote {}\n", f);
@@ -96,8 +97,7 @@ const bool kRegistered = RegisterCommand(
     "replay", "Track a departure in recorded videos (2-D tracks, raw, filtered, smoothed 3-D)",
     [](CLI::App& sub) {
       auto o = std::make_shared<Options>();
-      sub.add_option("--calib", o->calibs, "Calibration file (TOML), once per camera")
-          ->required();
+      sub.add_option("--calib", o->calibs, "Calibration file (TOML), once per camera")->required();
       sub.add_option("--video", o->videos,
                      "NAME=PATH of a camera's video (stamps in PATH.stamps.csv), once per camera")
           ->required();
@@ -114,6 +114,9 @@ const bool kRegistered = RegisterCommand(
       sub.add_flag("--realtime", o->realtime, "Pace the videos to their stamps");
       sub.add_flag("--progress", o->progress, "Show a progress bar (default: on a terminal)");
       sub.add_flag("--no-progress", o->no_progress, "Never show a progress bar");
+      sub.add_flag("--configured-start-region", o->configured_start_region,
+                   "Start tracks in the tracker config's start region, not on the image of the "
+                   "runway corridor");
       sub.add_flag("--ignore-clock-offset", o->ignore_clock_offset,
                    "Do not shift the stamps by the calibrations' clock offsets");
       return [o] { return Run(*o); };

@@ -1,15 +1,17 @@
 #include "deptrack/pipeline/replay.hpp"
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include <filesystem>
 #include <fstream>
-#include <thread>
 #include <map>
 #include <set>
+#include <thread>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/fusion/output.hpp"
+#include "deptrack/track/start_region.hpp"
 
 namespace deptrack::pipeline {
 namespace {
@@ -41,8 +43,8 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
   for (const auto& v : options.videos) {
     const auto it = by_name.find(v.camera);
     if (it == by_name.end())
-      throw ConfigError(fmt::format("video {} is for camera '{}', which has no calibration",
-                                    v.path, v.camera));
+      throw ConfigError(
+          fmt::format("video {} is for camera '{}', which has no calibration", v.path, v.camera));
     if (!seen.insert(v.camera).second)
       throw ConfigError(fmt::format("camera '{}' has two videos", v.camera));
     const auto& cal = *it->second;
@@ -62,6 +64,16 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
     s.camera = models.back().get();
     s.clock_offset_s = options.apply_clock_offsets ? cal.fit.clock_offset_s : 0.0;
     s.tracker = options.tracker;
+    if (options.runway_start_region) {
+      bool applied = false;
+      s.tracker =
+          track::WithRunwayStartRegion(options.tracker, *s.camera, size, site.Runway(), &applied);
+      if (!applied)
+        spdlog::warn(
+            "camera '{}' does not see the runway corridor; its track search starts in "
+            "the configured region",
+            cal.name);
+    }
     streams.push_back(std::move(s));
     used.push_back(cal);
   }

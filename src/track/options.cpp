@@ -178,6 +178,10 @@ std::string TrackerOptions::Validate() const {
     return "max_lobe_imbalance must be in (0, 1]";
   }
   if (!Finite(max_area_ratio) || max_area_ratio <= 1) return "max_area_ratio must exceed 1";
+  if (!Finite(silhouette_sigma) || silhouette_sigma <= 0) return "silhouette_sigma must be > 0";
+  if (silhouette_margin_px < 2) return "silhouette_margin_px must be >= 2";
+  if (!Finite(silhouette_min_area_px) || silhouette_min_area_px < 0)
+    return "silhouette_min_area_px must be >= 0";
   if (!Finite(accel_noise_px_s2) || accel_noise_px_s2 <= 0) {
     return "accel_noise_px_s2 must be positive";
   }
@@ -250,6 +254,10 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
   r.Enum("centroid", o.centroid, kCentroidNames);
   r.Number("max_lobe_imbalance", o.max_lobe_imbalance);
   r.Number("max_area_ratio", o.max_area_ratio);
+  r.Bool("silhouette", o.silhouette);
+  r.Number("silhouette_sigma", o.silhouette_sigma);
+  r.Int("silhouette_margin_px", o.silhouette_margin_px);
+  r.Number("silhouette_min_area_px", o.silhouette_min_area_px);
   r.Number("accel_noise_px_s2", o.accel_noise_px_s2);
   r.Number("measurement_noise_px", o.measurement_noise_px);
   r.Int("confirm_hits", o.confirm_hits);

@@ -105,7 +105,9 @@ struct Tracker::Impl {
   int coast_run = 0;  // consecutive coasted frames for any reason (misses, illumination)
   int small_run = 0;  // consecutive detections below end_area_px
   int track_detections = 0;
-  double area_smoothed_px = 0;  // exponential average of the detections' areas
+  double area_smoothed_px = 0;   // exponential average of the detections' areas
+  io::PixelBox last_silhouette;  // box of the last silhouette measured (empty: none)
+  std::int64_t last_silhouette_frame = 0;
 
   std::vector<Tentative> tentatives;
 
@@ -158,6 +160,61 @@ struct Tracker::Impl {
     return o;
   }
 
+  // A detection's observation: the difference blob, re-measured as the
+  // silhouette in the newer frame when that is on and clean. The
+  // silhouette's window also covers the last silhouette's box: the
+  // difference of a slow or turning aircraft can show only a part of it
+  // (the fin, a wing tip). An aircraft cut by the image edge is no
+  // measurement (its centroid is biased inward): that frame coasts.
+  // A coasting observation: the prediction. With silhouettes on, every
+  // observation is stamped at the newer frame's time (so stamps increase
+  // by frame); the prediction is moved there from the pair's midpoint.
+  io::Observation2d Coast(const Past& cur, TimeNs t, const PixelKalman& f) const {
+    if (!opts.silhouette) return Observation(t, cur.index, f.position_px(), nullptr);
+    return Observation(cur.utc, cur.index,
+                       f.position_px() + f.velocity_px_s() * ToSeconds(cur.utc - t), nullptr);
+  }
+
+  static constexpr int kPointLikePx = 12;  // a blob this small is centroided as is
+
+  io::Observation2d Detection(const Past& cur, TimeNs t, const Blob& blob) {
+    io::Observation2d o = Observation(t, cur.index, blob.px, &blob);
+    auto cut_by_edge = [&](const io::PixelBox& b) {
+      return b.x <= 0 || b.y <= 0 || b.x + b.width >= image.width || b.y + b.height >= image.height;
+    };
+    if (opts.silhouette) {
+      io::PixelBox box = blob.bbox;
+      if (!last_silhouette.empty() && cur.index - last_silhouette_frame <= 2 * opts.frame_gap_max) {
+        const int x0 = std::min(box.x, last_silhouette.x), y0 = std::min(box.y, last_silhouette.y);
+        const int x1 = std::max(box.x + box.width, last_silhouette.x + last_silhouette.width);
+        const int y1 = std::max(box.y + box.height, last_silhouette.y + last_silhouette.height);
+        box = {x0, y0, x1 - x0, y1 - y0};
+      }
+      if (const auto sil = MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px,
+                                             opts.silhouette_sigma, opts.silhouette_min_area_px)) {
+        last_silhouette = sil->bbox;
+        last_silhouette_frame = cur.index;
+        o.t = cur.utc;
+        o.px = sil->px;
+        o.area_px = sil->area_px;
+        o.bbox = sil->bbox;
+      } else if (std::max(blob.bbox.width, blob.bbox.height) > kPointLikePx) {
+        // A resolved aircraft without a clean silhouette: the difference
+        // blob's centroid would be biased by its shape. Coast.
+        o = Coast(cur, t, kf);
+        ++stats.coasted;
+        --stats.detections;
+        return o;
+      }
+    }
+    if (cut_by_edge(o.bbox)) {
+      o = Coast(cur, t, kf);
+      ++stats.coasted;
+      --stats.detections;
+    }
+    return o;
+  }
+
   // The blob is the size of the track's recent blobs (area, and box within
   // the square root of the area ratio plus a pixel of noise each side).
   // Unknown right after k changed, as the difference blob grows or shrinks
@@ -189,6 +246,7 @@ struct Tracker::Impl {
     ++stats.tracks_dropped;
     k = opts.frame_gap;
     misses = coast_run = small_run = 0;
+    last_silhouette = {};
     tentatives.clear();
   }
 
@@ -277,7 +335,7 @@ struct Tracker::Impl {
         return std::nullopt;
       }
       ++stats.coasted;
-      return Observation(t, cur.index, pred.position_px(), nullptr);
+      return Coast(cur, t, pred);
     }
 
     int best = -1;
@@ -302,7 +360,7 @@ struct Tracker::Impl {
         return std::nullopt;
       }
       ++stats.coasted;
-      return Observation(t, cur.index, pred.position_px(), nullptr);
+      return Coast(cur, t, pred);
     }
 
     const Blob blob = res->blobs[static_cast<std::size_t>(best)];
@@ -313,7 +371,7 @@ struct Tracker::Impl {
                            : area_smoothed_px + kAreaSmoothing * (blob.area_px - area_smoothed_px);
     misses = coast_run = 0;
     ++stats.detections;
-    const io::Observation2d obs = Observation(t, cur.index, blob.px, &blob);
+    const io::Observation2d obs = Detection(cur, t, blob);
     small_run = blob.area_px < opts.end_area_px ? small_run + 1 : 0;
     if (small_run >= opts.end_frames) {
       Drop();  // the aircraft faded below what the difference can follow
@@ -416,7 +474,7 @@ struct Tracker::Impl {
 
     if (confirmed >= 0) {
       Confirm(tentatives[static_cast<std::size_t>(confirmed)]);
-      const io::Observation2d obs = Observation(t, cur.index, last_blob.px, &last_blob);
+      const io::Observation2d obs = Detection(cur, t, last_blob);
       AdaptGap(period_s);
       return obs;
     }

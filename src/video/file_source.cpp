@@ -18,8 +18,7 @@ Plane ParsePlane(std::string_view text, std::string_view what) {
   if (text == "red") return Plane::kRed;
   if (text == "blue") return Plane::kBlue;
   if (text == "gray" || text == "grey") return Plane::kGray;
-  throw ConfigError(
-      fmt::format("{}: plane '{}' is not one of green, red, blue, gray", what, text));
+  throw ConfigError(fmt::format("{}: plane '{}' is not one of green, red, blue, gray", what, text));
 }
 
 std::string_view ToString(Plane p) {
@@ -61,10 +60,9 @@ class VideoFileSource final : public FrameSource {
     if (fs::file_size(path, ec) == 0) throw InputError(path + ": video file is empty (0 bytes)");
     const std::string stamps_path =
         options.stamps_path.empty() ? StampsPathFor(path) : options.stamps_path;
-    auto stamps = ReadFrameStamps(stamps_path);
+    auto stamps = ReadFrameStamps(stamps_path, &base_);
     for (const auto& d : stamps.rejected) spdlog::warn("{}", d.str());
     stamps_ = std::move(stamps.value);
-    base_ = stamps_base(stamps_path);
     if (stamps_.empty()) throw InputError(stamps_path + ": no frame stamps");
     if (!capture_.open(path, cv::CAP_FFMPEG) || !capture_.isOpened())
       throw InputError(path + ": cannot be decoded (not a video, or a codec FFmpeg lacks)");
@@ -86,8 +84,9 @@ class VideoFileSource final : public FrameSource {
       first_.release();
     } else if (!capture_.read(image) || image.empty()) {
       if (next_ < static_cast<std::int64_t>(stamps_.size()) && next_ < expected_)
-        throw InputError(fmt::format("{}: truncated or corrupt: decoding stopped after frame {} of {}",
-                                     path_, next_, expected_));
+        throw InputError(
+            fmt::format("{}: truncated or corrupt: decoding stopped after frame {} of {}", path_,
+                        next_, expected_));
       return std::nullopt;
     }
     if (image.cols != size_.width || image.rows != size_.height)
@@ -96,8 +95,10 @@ class VideoFileSource final : public FrameSource {
     if (next_ >= static_cast<std::int64_t>(stamps_.size()))
       throw InputError(fmt::format("{}: frame {} has no stamp (the sidecar ends at {} frames)",
                                    path_, next_, stamps_.size()));
+    // The i-th decoded frame is the sidecar's i-th row; its frame number
+    // may skip (frames the camera dropped).
     Frame f;
-    f.index = next_;
+    f.index = stamps_[static_cast<size_t>(next_)].frame;
     f.utc = stamps_[static_cast<size_t>(next_)].utc;
     f.plane = ExtractPlane(image, plane_);
     ++next_;
@@ -110,8 +111,6 @@ class VideoFileSource final : public FrameSource {
   std::string description() const override { return path_; }
 
  private:
-  static TimeBase stamps_base(const std::string&) { return TimeBase::kUnixEpoch; }
-
   std::string path_;
   Plane plane_;
   cv::VideoCapture capture_;

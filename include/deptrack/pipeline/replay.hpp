@@ -27,6 +27,9 @@ struct ReplayOptions {
   std::vector<ReplayVideo> videos;
   video::Plane plane = video::Plane::kGreen;
   track::TrackerOptions tracker;
+  // Start each camera's track search on the image of the runway corridor
+  // (track/start_region.hpp) instead of the tracker's configured region.
+  bool runway_start_region = true;
   PipelineOptions pipeline;
   triangulate::JobOptions triangulation;  // the raw per-frame points
   bool apply_clock_offsets = true;        // calibrations' offsets (stamp + offset = GPS)
@@ -35,7 +38,7 @@ struct ReplayOptions {
 
 struct ReplayResult {
   PipelineResult pipeline;
-  triangulate::JobResult raw;  // per-frame triangulation of the 2-D tracks
+  triangulate::JobResult raw;      // per-frame triangulation of the 2-D tracks
   std::vector<std::string> files;  // written
   std::string summary;             // human-readable, also written to summary.txt
 };

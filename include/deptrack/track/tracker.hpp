@@ -103,6 +103,21 @@ struct TrackerOptions {
   // change size from frame to frame, a bird crossing it does.
   double max_area_ratio = 1.6;
 
+  // --- Silhouette measurement -----------------------------------------------
+  // The difference blob finds the aircraft, but its centroid is that of the
+  // leading and trailing edges, which for a resolved aircraft (tens to
+  // hundreds of pixels) is biased by its shape. With this on, each detection
+  // is re-measured in the newer frame alone: around the blob, the background
+  // is a plane fitted to the window's border, the silhouette is where the
+  // frame departs from it by more than silhouette_sigma noise sigmas, and
+  // the observation is the departure-weighted centroid stamped at the newer
+  // frame's time (no midpoint). Falls back to the difference blob when the
+  // silhouette is not clean (too small, or touching the window border).
+  bool silhouette = true;
+  double silhouette_sigma = 4.0;        // threshold, noise sigmas of the border
+  int silhouette_margin_px = 8;         // window = blob box ± this
+  double silhouette_min_area_px = 6.0;  // smaller silhouettes fall back
+
   // --- Kalman filter (per axis: position, velocity; pixels, seconds) --------
   double accel_noise_px_s2 = 20.0;    // white-acceleration density: q = value², px²/s³
   double measurement_noise_px = 0.5;  // one-sigma centroid noise
@@ -170,6 +185,19 @@ struct Blob {
   // coming out of or going behind an occlusion, a fast bird, a flash).
   double balance = 0.0;
 };
+
+// The silhouette of a dark (or bright) target in one frame around `box`:
+// background plane fitted to the border of box ± margin, departure-weighted
+// centroid of the pixels departing from it by more than sigma × the
+// border's noise. nullopt when there is no clean silhouette (too small, or
+// more than a few of its pixels on the window border: clutter, a cloud).
+struct Silhouette {
+  Eigen::Vector2d px{0, 0};
+  double area_px = 0.0;  // Σ departure / the departure's 95th percentile
+  io::PixelBox bbox;
+};
+std::optional<Silhouette> MeasureSilhouette(const cv::Mat& plane, const io::PixelBox& box,
+                                            int margin_px, double sigma, double min_area_px);
 
 // The image stages: difference, threshold band, open/close, connected
 // components, merging of nearby components, centroids. Work is confined to

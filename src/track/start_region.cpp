@@ -1,0 +1,50 @@
+#include "deptrack/track/start_region.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace deptrack::track {
+
+std::optional<io::PixelBox> RunwayCorridorBox(const camera::Camera& camera, camera::ImageSize image,
+                                              const geo::RunwayFrame& runway,
+                                              const CorridorOptions& options) {
+  double u0 = image.width, v0 = image.height, u1 = -1, v1 = -1;
+  const double length = runway.length_m();
+  const int n = std::max(2, static_cast<int>(std::ceil(length / options.step_m)) + 1);
+  for (int i = 0; i < n; ++i) {
+    const double along = -length + length * i / (n - 1);
+    // The runway surface falls linearly from the start to the DER.
+    const double surface = runway.start_height_m() * (1.0 - static_cast<double>(i) / (n - 1));
+    for (const double h : {0.0, 0.5 * options.max_height_m, options.max_height_m}) {
+      const auto px = camera.Project(runway.EnuFromRunway({along, 0.0, surface + h}));
+      if (!px || !image.Contains(*px)) continue;
+      u0 = std::min(u0, px->x());
+      u1 = std::max(u1, px->x());
+      v0 = std::min(v0, px->y());
+      v1 = std::max(v1, px->y());
+    }
+  }
+  if (u1 < 0) return std::nullopt;
+  const int x0 = std::max(0, static_cast<int>(std::floor(u0)) - options.margin_px);
+  const int y0 = std::max(0, static_cast<int>(std::floor(v0)) - options.margin_px);
+  const int x1 = std::min(image.width, static_cast<int>(std::ceil(u1)) + options.margin_px + 1);
+  const int y1 = std::min(image.height, static_cast<int>(std::ceil(v1)) + options.margin_px + 1);
+  return io::PixelBox{x0, y0, x1 - x0, y1 - y0};
+}
+
+TrackerOptions WithRunwayStartRegion(const TrackerOptions& options, const camera::Camera& camera,
+                                     camera::ImageSize image, const geo::RunwayFrame& runway,
+                                     bool* applied) {
+  const auto box = RunwayCorridorBox(camera, image, runway);
+  if (applied) *applied = box.has_value();
+  if (!box) return options;
+  TrackerOptions o = options;
+  o.start_region = StartRegion::kRect;
+  o.start_rect_x_px = box->x;
+  o.start_rect_y_px = box->y;
+  o.start_rect_width_px = box->width;
+  o.start_rect_height_px = box->height;
+  return o;
+}
+
+}  // namespace deptrack::track
