@@ -1,0 +1,219 @@
+// Golden end-to-end test: a short rendered clip of the default KOKC
+// departure, as both cameras record it (MJPEG files with their stamp
+// sidecars, a camera clock 0.25 s behind GPS), replayed through the real
+// pipeline (file sources → trackers → fusion → writer) with the true
+// cameras; the smoothed track is checked against the exact trajectory.
+// Then the broken inputs users will hand it: a missing sidecar, an empty
+// file, garbage, a truncated recording, a video of the wrong size.
+#include "deptrack/pipeline/replay.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "deptrack/core/error.hpp"
+#include "deptrack/sim/render.hpp"
+#include "deptrack/sim/scenario.hpp"
+#include "support/support.hpp"
+
+namespace deptrack::pipeline {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr double kClockOffsetS = 0.25;
+constexpr double kClipSeconds = 8.0;
+
+struct Clip {
+  testing::TempDir dir;
+  site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  sim::Scenario scenario;
+  std::vector<camera::CameraCalibration> cals;
+  std::vector<std::string> videos;
+  TimeNs t_start = 0;
+
+  Clip() {
+    sim::ScenarioOptions so;
+    so.clock_offset_s = kClockOffsetS;
+    scenario = sim::MakeScenario(site, so);
+    std::vector<std::unique_ptr<camera::Camera>> cams;
+    for (auto cal : scenario.true_cameras) {
+      cal.fit.clock_offset_s = kClockOffsetS;
+      cams.push_back(cal.MakeCamera());
+      cals.push_back(cal);
+    }
+    // From the first instant the aircraft is well inside both images.
+    for (const auto& s : scenario.departure.states) {
+      bool inside = true;
+      for (size_t i = 0; i < cams.size(); ++i) {
+        const auto px = cams[i]->Project(s.p_enu_m);
+        const auto& im = cals[i].image;
+        inside = inside && px && px->x() > 40 && px->x() < im.width - 40 && px->y() > 40 &&
+                 px->y() < im.height - 40;
+      }
+      if (inside) {
+        t_start = s.t;
+        break;
+      }
+    }
+    for (size_t i = 0; i < cams.size(); ++i) {
+      sim::VideoOptions vo;
+      vo.frame_rate_hz = 15.0;
+      vo.first_frame_t = t_start + FromSeconds(0.017 * static_cast<double>(i));
+      vo.duration_s = kClipSeconds;
+      vo.clock_offset_s = kClockOffsetS;
+      vo.render = scenario.departure_render[i];
+      vo.seed = 7 + i;
+      const std::string path = (dir.path() / (cals[i].name + ".avi")).string();
+      sim::RenderVideo(*cams[i], cals[i].image, scenario.departure.states,
+                       scenario.departure_aircraft, vo, path);
+      videos.push_back(path);
+    }
+  }
+
+  ReplayOptions Options(const std::string& out = "") const {
+    ReplayOptions o;
+    for (size_t i = 0; i < cals.size(); ++i) o.videos.push_back({cals[i].name, videos[i], ""});
+    o.out_dir = out;
+    return o;
+  }
+};
+
+const Clip& TheClip() {
+  static const Clip clip;
+  return clip;
+}
+
+TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
+  const Clip& c = TheClip();
+  ASSERT_GT(c.t_start, 0);
+  const std::string out = (c.dir.path() / "out").string();
+  const auto r = RunReplay(c.cals, c.site, c.Options(out));
+  ASSERT_TRUE(r.pipeline.ok());
+  const int frames = static_cast<int>(kClipSeconds * 15);
+  for (const auto& cam : r.pipeline.cameras) {
+    EXPECT_EQ(cam.frames_read, frames) << cam.name;
+    EXPECT_EQ(cam.frame_queue.dropped, 0) << cam.name;
+  }
+  // Tracked in (nearly) every frame once confirmed.
+  for (const auto& t : r.pipeline.tracks) {
+    int detected = 0;
+    for (const auto& o : t.obs) detected += o.state == io::DetectionState::kDetected;
+    EXPECT_GT(detected, frames * 8 / 10) << t.camera;
+  }
+  ASSERT_GT(r.pipeline.smoothed.size(), static_cast<size_t>(frames));
+  double h2 = 0, v2 = 0;
+  for (const auto& s : r.pipeline.smoothed) {
+    const auto truth = sim::InterpolateState(c.scenario.departure.states, s.t);
+    const Eigen::Vector3d e = s.p_enu_m - truth.p_enu_m;
+    h2 += e.head<2>().squaredNorm();
+    v2 += e.z() * e.z();
+  }
+  const double n = static_cast<double>(r.pipeline.smoothed.size());
+  // Tolerances: the silhouette's centroid is not the aircraft's reference
+  // point (≈ 2 m along-track at this range, the same for raw triangulation
+  // of the true silhouette centroids); the scatter is well below that.
+  EXPECT_LT(std::sqrt(h2 / n), 3.0);
+  EXPECT_LT(std::sqrt(v2 / n), 0.5);
+  // Everything the user needs is written.
+  for (const char* f : {"master_track2d.csv", "remote_track2d.csv", "points.csv", "filtered.csv",
+                        "smoothed.csv", "summary.txt"})
+    EXPECT_TRUE(fs::exists(fs::path(out) / f)) << f;
+  EXPECT_GT(r.raw.summary.points, frames / 2);
+}
+
+// A copy of the master clip (and, unless told otherwise, its sidecar) in a
+// fresh place, to break.
+std::string CopyMaster(const testing::TempDir& dir, bool with_stamps = true) {
+  const Clip& c = TheClip();
+  const std::string path = (dir.path() / "master.avi").string();
+  fs::copy_file(c.videos[0], path);
+  if (with_stamps) fs::copy_file(c.videos[0] + ".stamps.csv", path + ".stamps.csv");
+  return path;
+}
+
+ReplayOptions WithMaster(const std::string& master_path) {
+  auto o = TheClip().Options();
+  o.videos[0].path = master_path;
+  return o;
+}
+
+void ExpectInputError(const ReplayOptions& o, const std::string& needle) {
+  try {
+    RunReplay(TheClip().cals, TheClip().site, o);
+    ADD_FAILURE() << "no InputError; expected one saying '" << needle << "'";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+TEST(Replay, AMissingSidecarIsAClearError) {
+  testing::TempDir dir;
+  ExpectInputError(WithMaster(CopyMaster(dir, false)), "timestamp sidecar");
+}
+
+TEST(Replay, AnEmptyOrGarbageVideoIsAClearError) {
+  testing::TempDir dir;
+  const std::string path = CopyMaster(dir);
+  std::ofstream(path, std::ios::trunc).close();
+  ExpectInputError(WithMaster(path), "empty");
+  std::ofstream(path, std::ios::trunc) << std::string(50000, 'x');
+  ExpectInputError(WithMaster(path), "master.avi");
+  ExpectInputError(WithMaster((dir.path() / "nothing.avi").string()), "not found");
+}
+
+TEST(Replay, ATruncatedRecordingKeepsWhatWasTrackedAndSaysSo) {
+  testing::TempDir dir;
+  const std::string path = CopyMaster(dir);
+  fs::resize_file(path, fs::file_size(path) / 2);
+  const std::string out = (dir.path() / "out").string();
+  auto o = WithMaster(path);
+  o.out_dir = out;
+  const auto r = RunReplay(TheClip().cals, TheClip().site, o);
+  EXPECT_FALSE(r.pipeline.ok());
+  EXPECT_NE(r.pipeline.cameras[0].error.find("truncated"), std::string::npos)
+      << r.pipeline.cameras[0].error;
+  EXPECT_LT(r.pipeline.cameras[0].frames_read, static_cast<int>(kClipSeconds * 15));
+  EXPECT_GT(r.pipeline.tracks[0].obs.size(), 10u);  // the first half was tracked
+  EXPECT_TRUE(r.pipeline.cameras[1].error.empty());
+  EXPECT_TRUE(fs::exists(fs::path(out) / "master_track2d.csv"));
+  EXPECT_TRUE(fs::exists(fs::path(out) / "smoothed.csv"));
+
+  // The command says so with the data-error exit code, after writing.
+  const Clip& c = TheClip();
+  const std::string cli_out = (dir.path() / "cli").string();
+  const std::string cmd =
+      std::string(DEPTRACK_BINARY) + " replay --no-progress --site " +
+      testing::RepoPath("config/kokc_17r.toml") + " --calib " + (dir.path() / "m.toml").string() +
+      " --calib " + (dir.path() / "r.toml").string() + " --video master=" + path +
+      " --video remote=" + c.videos[1] + " --out " + cli_out + " > /dev/null 2>&1";
+  camera::SaveCalibration((dir.path() / "m.toml").string(), c.cals[0]);
+  camera::SaveCalibration((dir.path() / "r.toml").string(), c.cals[1]);
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 65);
+  EXPECT_TRUE(fs::exists(fs::path(cli_out) / "remote_track2d.csv"));
+}
+
+TEST(Replay, AVideoOfAnotherSizeThanItsCalibrationIsRefused) {
+  auto cals = TheClip().cals;
+  cals[0].image = {320, 240};
+  try {
+    RunReplay(cals, TheClip().site, TheClip().Options());
+    ADD_FAILURE() << "no InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("calibrated for 320x240"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Replay, AVideoWithoutACalibrationOrOnlyOneCameraIsAConfigError) {
+  auto o = TheClip().Options();
+  o.videos[1].camera = "side";
+  EXPECT_THROW(RunReplay(TheClip().cals, TheClip().site, o), ConfigError);
+  o.videos.pop_back();
+  EXPECT_THROW(RunReplay(TheClip().cals, TheClip().site, o), ConfigError);
+}
+
+}  // namespace
+}  // namespace deptrack::pipeline
