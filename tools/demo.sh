@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Sets everything up and runs deptrack's main job on a built-in default:
 # a simulated KOKC 17R data set (three GPS-truth calibration flights with
-# turns and a validation departure, seen by the master and remote cameras)
-# is calibrated, the departure is triangulated with the fitted cameras, and
-# the 3-D track is compared with its truth. Prints the calibration reports
-# and the error figures. Output files go to out/demo/.
+# turns, and a departure recorded as video by the master and remote
+# cameras) is calibrated, the departure videos are replayed through the
+# tracking pipeline with the fitted cameras, and the smoothed 3-D track and
+# the 2-D tracks are compared with the truth. Output files go to out/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -21,8 +21,8 @@ echo "== 1. installation geometry (deptrack geo)"
 $bin geo --site "$site"
 
 echo
-echo "== 2. simulated calibration flights and departure (deptrack simulate)"
-$bin simulate --site "$site" --out "$out/sim"
+echo "== 2. simulated calibration flights and departure videos (deptrack simulate --video)"
+$bin simulate --site "$site" --out "$out/sim" --video
 
 for cam in master remote; do
   echo
@@ -36,15 +36,18 @@ for cam in master remote; do
 done
 
 echo
-echo "== 4. triangulate the validation departure (deptrack triangulate)"
-$bin triangulate --site "$site" --calib "$out/master.toml" --calib "$out/remote.toml" \
-  --track master="$out/sim/departure_master.csv" --track remote="$out/sim/departure_remote.csv" \
-  --out "$out/departure_points.csv"
+echo "== 4. replay the departure videos: track, fuse, smooth (deptrack replay)"
+$bin replay --site "$site" --calib "$out/master.toml" --calib "$out/remote.toml" \
+  --video master="$out/sim/departure_master.avi" --video remote="$out/sim/departure_remote.avi" \
+  --out "$out/replay"
 
 echo
-echo "== 5. compare with the departure's GPS truth (deptrack evaluate)"
-$bin evaluate --site "$site" --points "$out/departure_points.csv" \
-  --truth "$out/sim/departure_truth.csv"
+echo "== 5. compare the smoothed track and the 2-D tracks with the truth (deptrack evaluate)"
+$bin evaluate --site "$site" --points "$out/replay/smoothed.csv" \
+  --truth "$out/sim/departure_truth_video.csv" \
+  --track2d master="$out/replay/master_track2d.csv" --track2d remote="$out/replay/remote_track2d.csv" \
+  --frames master="$out/sim/departure_master.avi.stamps.csv" \
+  --frames remote="$out/sim/departure_remote.avi.stamps.csv"
 
 echo
 echo "files: $out/"

@@ -45,7 +45,7 @@ struct Accumulators {
 
 }  // namespace
 
-io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path) {
+io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path, bool include_monocular) {
   const auto lines = csv::ReadLines(path);
   io::ReadResult<PointTrack> result;
   size_t first = 0;
@@ -71,9 +71,14 @@ io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path) {
       continue;
     }
     // Raw points are usable when "ok"; fused tracks mark theirs "filtered"
-    // or "smoothed". Everything else is a failure the writer already flagged.
+    // or "smoothed" ("..._mono" where one camera only saw the aircraft).
+    // Everything else is a failure the writer already flagged.
     const std::string_view status = cells[c_status];
-    if (status != "ok" && status != "filtered" && status != "smoothed") continue;
+    const bool mono = status == "filtered_mono" || status == "smoothed_mono";
+    if (mono) ++result.value.monocular_rows;
+    if (status != "ok" && status != "filtered" && status != "smoothed" &&
+        !(mono && include_monocular))
+      continue;
     const auto t = ParseUtc(cells[c_t]);
     const auto e = csv::ParseDouble(cells[c_e]), n = csv::ParseDouble(cells[c_n]),
                u = csv::ParseDouble(cells[c_u]);

@@ -21,6 +21,7 @@ struct Options {
   std::vector<std::string> tracks;  // name=path
   std::vector<std::string> frames;  // name=path of a stamps sidecar with truth columns
   double max_range_m = std::numeric_limits<double>::infinity();
+  bool include_monocular = false;
   analysis::TrackingOptions tracking;
 };
 
@@ -49,15 +50,19 @@ analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& p
 
 int Run(const Options& o) {
   const auto site = site::LoadSite(o.site);
-  const auto points = analysis::ReadPointsCsv(o.points);
+  const auto points = analysis::ReadPointsCsv(o.points, o.include_monocular);
   const auto truth = io::ReadTruthCsv(
       o.truth, site.geoid_separation_given ? std::optional(site.geoid_separation_m) : std::nullopt);
   for (const auto& d : points.rejected) spdlog::warn("{}", d.str());
   for (const auto& d : truth.rejected) spdlog::warn("{}", d.str());
   const auto ev = analysis::Evaluate(points.value, truth.value, site.Frame(), site.Runway(),
                                      {0, 1000, 2000, 3000, 5000, 8000, 20000}, o.max_range_m);
-  fmt::print("{}: {} rows, {} with a 3-D point\n", o.points, points.value.rows,
+  fmt::print("{}: {} rows, {} with a 3-D point evaluated", o.points, points.value.rows,
              points.value.points.size());
+  if (points.value.monocular_rows > 0)
+    fmt::print(" ({} supported by one camera only{})", points.value.monocular_rows,
+               o.include_monocular ? ", included" : ", left out: --include-monocular");
+  fmt::print("\n");
   fmt::print("{}", analysis::FormatEvaluation(ev));
 
   if (!o.tracks.empty() || !o.frames.empty()) {
@@ -96,6 +101,9 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--max-range", o->max_range_m,
                      "leave out points whose true horizontal range from the origin exceeds "
                      "this, metres");
+      sub.add_flag("--include-monocular", o->include_monocular,
+                   "also evaluate fused states only one camera supported (range from the "
+                   "motion model)");
       sub.add_option("--track2d", o->tracks, "NAME=PATH of a camera's 2-D track (replay output)");
       sub.add_option("--frames", o->frames,
                      "NAME=PATH of a simulated video's stamps sidecar (per-frame truth)");

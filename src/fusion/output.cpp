@@ -16,13 +16,50 @@ std::string FusedCsvHeader() {
          "sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,segment,cameras,status";
 }
 
+std::vector<bool> StereoSupported(const std::vector<FusedState>& states, double window_s) {
+  // Camera names of each state ("master+remote" → {master, remote}).
+  std::vector<std::vector<std::string>> names(states.size());
+  for (size_t i = 0; i < states.size(); ++i) {
+    std::string_view c = states[i].cameras;
+    while (!c.empty()) {
+      const size_t plus = c.find('+');
+      names[i].emplace_back(c.substr(0, plus));
+      c = plus == std::string_view::npos ? std::string_view() : c.substr(plus + 1);
+    }
+  }
+  const TimeNs window = FromSeconds(window_s);
+  std::vector<bool> out(states.size(), false);
+  for (size_t i = 0; i < states.size(); ++i) {
+    std::string first;
+    for (size_t j = i; j-- > 0 && states[i].t - states[j].t <= window &&
+                       states[j].segment == states[i].segment;) {
+      for (const auto& n : names[j]) {
+        if (first.empty()) first = n;
+        out[i] = out[i] || n != first;
+      }
+    }
+    for (size_t j = i; j < states.size() && states[j].t - states[i].t <= window &&
+                       states[j].segment == states[i].segment && !out[i];
+         ++j) {
+      for (const auto& n : names[j]) {
+        if (first.empty()) first = n;
+        out[i] = out[i] || n != first;
+      }
+    }
+  }
+  return out;
+}
+
 std::string FusedCsv(const std::vector<FusedState>& states, const geo::LocalFrame& frame,
                      const geo::RunwayFrame& runway, TimeBase base, std::string_view kind) {
   if (kind != "filtered" && kind != "smoothed")
     throw InputError(
         fmt::format("fused CSV: kind must be 'filtered' or 'smoothed' (is '{}')", kind));
   std::string out = FusedCsvHeader() + "\n";
-  for (const FusedState& s : states) {
+  const std::vector<bool> stereo = StereoSupported(states, kStereoWindowS);
+  const std::string mono = std::string(kind) + "_mono";
+  for (size_t k = 0; k < states.size(); ++k) {
+    const FusedState& s = states[k];
     const Eigen::Vector3d& p = s.p_enu_m;
     const geo::Lla lla = frame.LlaFromEnu(p);
     const geo::RunwayCoords rc = runway.FromEnu(p);
@@ -34,7 +71,8 @@ std::string FusedCsv(const std::vector<FusedState>& states, const geo::LocalFram
         "{:.3f},{:.3f},{:.3f},{},{},{}\n",
         FormatUtc(s.t, base), p.x(), p.y(), p.z(), lla.lat_deg, lla.lon_deg, lla.h_ellipsoid_m,
         rc.along_m, rc.cross_m, rc.height_m, sigma(0), sigma(1), sigma(2), s.v_enu_mps.x(),
-        s.v_enu_mps.y(), s.v_enu_mps.z(), s.segment, s.cameras, kind);
+        s.v_enu_mps.y(), s.v_enu_mps.z(), s.segment, s.cameras,
+        stereo[k] ? std::string(kind) : mono);
   }
   return out;
 }

@@ -10,13 +10,18 @@ std::optional<io::PixelBox> RunwayCorridorBox(const camera::Camera& camera, came
                                               const CorridorOptions& options) {
   double u0 = image.width, v0 = image.height, u1 = -1, v1 = -1;
   const double length = runway.length_m();
-  const int n = std::max(2, static_cast<int>(std::ceil(length / options.step_m)) + 1);
+  const double total = length + options.beyond_der_m;
+  const int n = std::max(2, static_cast<int>(std::ceil(total / options.step_m)) + 1);
   for (int i = 0; i < n; ++i) {
-    const double along = -length + length * i / (n - 1);
+    const double from_start = total * i / (n - 1);
     // The runway surface falls linearly from the start to the DER.
-    const double surface = runway.start_height_m() * (1.0 - static_cast<double>(i) / (n - 1));
-    for (const double h : {0.0, 0.5 * options.max_height_m, options.max_height_m}) {
-      const auto px = camera.Project(runway.EnuFromRunway({along, 0.0, surface + h}));
+    const double surface = runway.start_height_m() * std::max(0.0, 1.0 - from_start / length);
+    const double top = options.base_height_m + options.max_gradient * from_start;
+    // Fine in height: near the cameras a few metres span many rows.
+    const int levels = std::max(2, static_cast<int>(std::ceil(top / 2.0)));
+    for (int level = 0; level <= levels; ++level) {
+      const double h = top * level / levels;
+      const auto px = camera.Project(runway.EnuFromRunway({from_start - length, 0.0, surface + h}));
       if (!px || !image.Contains(*px)) continue;
       u0 = std::min(u0, px->x());
       u1 = std::max(u1, px->x());

@@ -26,15 +26,16 @@ struct TrackPoint {
 struct PointTrack {
   TimeBase base = TimeBase::kUnixEpoch;
   std::vector<TrackPoint> points;
-  int rows = 0;  // all rows read, including those without a 3-D point
+  int rows = 0;            // all rows read, including those without a 3-D point
+  int monocular_rows = 0;  // fused states one camera only supported ("..._mono")
 };
 
 // Reads the CSV written by `deptrack triangulate` or the filtered/smoothed
 // tracks of `deptrack replay` (columns found by header name: utc, e_m, n_m,
 // u_m, sigma_e_m, sigma_n_m, sigma_u_m, status). Rows whose status is not
-// ok, filtered or smoothed, or without a 3-D point, are counted but not
-// returned.
-io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path);
+// ok, filtered or smoothed (or, with include_monocular, filtered_mono or
+// smoothed_mono), or without a 3-D point, are counted but not returned.
+io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path, bool include_monocular = false);
 
 struct ErrorStats {
   int n = 0;

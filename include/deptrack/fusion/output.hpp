@@ -28,6 +28,14 @@ namespace deptrack::fusion {
 
 // The header line above, without newline.
 std::string FusedCsvHeader();
+
+// Whether each state has two cameras' support: within ±window_s (same
+// segment) measurements of at least two different cameras were merged.
+// Where only one camera saw the aircraft, its range comes from the motion
+// model alone (a bearings-only extrapolation): the CSV marks such states
+// "<kind>_mono", and `deptrack evaluate` leaves them out unless asked.
+inline constexpr double kStereoWindowS = 1.0;
+std::vector<bool> StereoSupported(const std::vector<FusedState>& states, double window_s);
 // Header and rows, each line ending in '\n'. `kind` must be "filtered" or
 // "smoothed" (InputError otherwise).
 std::string FusedCsv(const std::vector<FusedState>& states, const geo::LocalFrame& frame,

@@ -1,8 +1,10 @@
 #pragma once
 // Where in a camera's image a departure's track can start: the image of the
-// runway corridor (the centreline from the runway start to the DER, from
-// the surface to a few tens of metres up, where the aircraft rolls, rotates
-// and lifts off), taken from the camera's calibration. Replacing the fixed
+// departure corridor (the centreline from the runway start to beyond the
+// DER, from the surface up to a climb envelope, where the aircraft rolls,
+// lifts off and climbs out), taken from the camera's calibration. The
+// KOKC cameras look up the departure path, so a light aircraft that climbs
+// early first appears at the side of the image, not over the runway. Replacing the fixed
 // "left side of the image" default with this makes each camera search where
 // the runway actually is in its view, whichever side it stands on.
 
@@ -15,9 +17,11 @@
 namespace deptrack::track {
 
 struct CorridorOptions {
-  double max_height_m = 30.0;  // top of the corridor above the runway frame, metres
-  double step_m = 20.0;        // sampling along the centreline, metres
-  int margin_px = 24;          // added around the projected corridor, pixels
+  double base_height_m = 30.0;   // top of the corridor at the runway start, metres
+  double max_gradient = 0.10;    // ... rising this much per metre from the start
+  double beyond_der_m = 3000.0;  // how far past the DER the corridor runs, metres
+  double step_m = 20.0;          // sampling along the centreline, metres
+  int margin_px = 24;            // added around the projected corridor, pixels
 };
 
 // The bounding box (in pixels, clipped to the image) of the corridor's
