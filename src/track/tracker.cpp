@@ -107,6 +107,9 @@ struct Tracker::Impl {
   int track_detections = 0;
   double area_smoothed_px = 0;   // exponential average of the detections' areas
   io::PixelBox last_silhouette;  // box of the last silhouette measured (empty: none)
+  Eigen::Vector2d last_silhouette_px{0, 0};
+  double last_silhouette_area_px = 0;
+  static constexpr std::int64_t kSilhouetteMemoryFrames = 5;
   std::int64_t last_silhouette_frame = 0;
 
   std::vector<Tentative> tentatives;
@@ -142,6 +145,14 @@ struct Tracker::Impl {
   }
 
   double R() const { return opts.measurement_noise_px; }
+  // A difference blob's centroid wanders with the blob's size: for a
+  // resolved aircraft the lobes at its ends change shape from pair to pair
+  // (the silhouette, not this, is what the track reports).
+  double R(const Blob& b) const {
+    return std::max(opts.measurement_noise_px,
+                    kBlobCentroidFraction * std::max(b.bbox.width, b.bbox.height));
+  }
+  static constexpr double kBlobCentroidFraction = 0.03;
   double Q() const { return opts.accel_noise_px_s2; }
 
   io::Observation2d Observation(TimeNs t, std::int64_t frame, const Eigen::Vector2d& px,
@@ -175,6 +186,50 @@ struct Tracker::Impl {
                        f.position_px() + f.velocity_px_s() * ToSeconds(cur.utc - t), nullptr);
   }
 
+  // When the difference finds nothing usable (a resolved aircraft's
+  // difference breaks into the lobes of its nose, wings and tail), look for
+  // the silhouette itself where the last one was, moved to the prediction.
+  // Accepted inside the gate and at a consistent size; the Kalman filter is
+  // updated with it moved back to the pair's time.
+  std::optional<io::Observation2d> SilhouetteAtPrediction(const Past& cur, TimeNs t,
+                                                          const PixelKalman& pred) {
+    if (!opts.silhouette || last_silhouette.empty() ||
+        cur.index - last_silhouette_frame > kSilhouetteMemoryFrames)
+      return std::nullopt;
+    const Eigen::Vector2d at_cur =
+        pred.position_px() + pred.velocity_px_s() * ToSeconds(cur.utc - t);
+    const int dx = static_cast<int>(std::lround(at_cur.x() - last_silhouette_px.x()));
+    const int dy = static_cast<int>(std::lround(at_cur.y() - last_silhouette_px.y()));
+    const io::PixelBox box{last_silhouette.x + dx, last_silhouette.y + dy, last_silhouette.width,
+                           last_silhouette.height};
+    const auto sil = MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px,
+                                       opts.silhouette_sigma, opts.silhouette_min_area_px);
+    if (!sil || last_silhouette_area_px <= 0) return std::nullopt;
+    const double ratio = sil->area_px / last_silhouette_area_px;
+    if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return std::nullopt;
+    const Eigen::Vector2d at_t = sil->px - pred.velocity_px_s() * ToSeconds(cur.utc - t);
+    if (pred.Mahalanobis2(at_t, R()) > opts.gate_chi2) return std::nullopt;
+    const auto edge = [&](const io::PixelBox& b) {
+      return b.x <= 0 || b.y <= 0 || b.x + b.width >= image.width || b.y + b.height >= image.height;
+    };
+    if (edge(sil->bbox)) return std::nullopt;
+    kf.Update(at_t, R());
+    misses = coast_run = 0;
+    ++stats.detections;
+    last_silhouette = sil->bbox;
+    last_silhouette_px = sil->px;
+    last_silhouette_area_px = sil->area_px;
+    last_silhouette_frame = cur.index;
+    io::Observation2d o;
+    o.t = cur.utc;
+    o.frame = cur.index;
+    o.px = sil->px;
+    o.area_px = sil->area_px;
+    o.bbox = sil->bbox;
+    o.state = io::DetectionState::kDetected;
+    return o;
+  }
+
   static constexpr int kPointLikePx = 12;  // a blob this small is centroided as is
 
   io::Observation2d Detection(const Past& cur, TimeNs t, const Blob& blob) {
@@ -184,16 +239,26 @@ struct Tracker::Impl {
     };
     if (opts.silhouette) {
       io::PixelBox box = blob.bbox;
-      if (!last_silhouette.empty() && cur.index - last_silhouette_frame <= 2 * opts.frame_gap_max) {
-        const int x0 = std::min(box.x, last_silhouette.x), y0 = std::min(box.y, last_silhouette.y);
-        const int x1 = std::max(box.x + box.width, last_silhouette.x + last_silhouette.width);
-        const int y1 = std::max(box.y + box.height, last_silhouette.y + last_silhouette.height);
+      if (!last_silhouette.empty() &&
+          cur.index - last_silhouette_frame <= kSilhouetteMemoryFrames) {
+        // The last silhouette's box, moved to where the blob is now.
+        const int dx = static_cast<int>(std::lround(blob.px.x() - last_silhouette_px.x()));
+        const int dy = static_cast<int>(std::lround(blob.px.y() - last_silhouette_px.y()));
+        const io::PixelBox moved{last_silhouette.x + dx, last_silhouette.y + dy,
+                                 last_silhouette.width, last_silhouette.height};
+        const int x0 = std::min(box.x, moved.x), y0 = std::min(box.y, moved.y);
+        const int x1 = std::max(box.x + box.width, moved.x + moved.width);
+        const int y1 = std::max(box.y + box.height, moved.y + moved.height);
         box = {x0, y0, x1 - x0, y1 - y0};
       }
       if (const auto sil = MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px,
                                              opts.silhouette_sigma, opts.silhouette_min_area_px)) {
-        last_silhouette = sil->bbox;
-        last_silhouette_frame = cur.index;
+        if (!cut_by_edge(sil->bbox)) {
+          last_silhouette = sil->bbox;
+          last_silhouette_px = sil->px;
+          last_silhouette_area_px = sil->area_px;
+          last_silhouette_frame = cur.index;
+        }
         o.t = cur.utc;
         o.px = sil->px;
         o.area_px = sil->area_px;
@@ -345,7 +410,7 @@ struct Tracker::Impl {
       if (b.area_px < opts.track_min_area_px || b.area_px > opts.max_area_px) continue;
       if (std::abs(b.balance) > opts.max_lobe_imbalance) continue;
       if (!SizeConsistent(b)) continue;
-      const double d2 = pred.Mahalanobis2(b.px, R());
+      const double d2 = pred.Mahalanobis2(b.px, R(b));
       if (d2 <= opts.gate_chi2 && d2 < best_d2) {
         best_d2 = d2;
         best = static_cast<int>(i);
@@ -354,6 +419,7 @@ struct Tracker::Impl {
     stats.rejected_candidates += static_cast<std::int64_t>(res->blobs.size()) - (best >= 0 ? 1 : 0);
     kf = pred;
     if (best < 0) {
+      if (auto obs = SilhouetteAtPrediction(cur, t, pred)) return obs;
       ++coast_run;
       if (++misses > opts.max_coast_frames + k) {
         Drop();
@@ -364,7 +430,7 @@ struct Tracker::Impl {
     }
 
     const Blob blob = res->blobs[static_cast<std::size_t>(best)];
-    kf.Update(blob.px, R());
+    kf.Update(blob.px, R(blob));
     last_blob = blob;
     area_smoothed_px = area_smoothed_px <= 0
                            ? blob.area_px
