@@ -37,7 +37,7 @@ TEST(Stamps, RoundTripsWithAndWithoutTruth) {
     const TimeNs t = t0 + frame * (kNsPerSecond / 15) + 7;  // odd nanoseconds survive
     plain.push_back({frame, t, std::nullopt});
     video::StampTruth st;
-    if (k >= 2) st = {true, 300.125 + k, 440.5 - k, 120.25 * k};
+    if (k >= 2) st = {true, 300.125 + k, 440.5 - k, 120.25 * k, k != 3};  // 3: cut by the edge
     truth.push_back({frame, t, st});
   }
   for (const auto& [name, stamps] : {std::pair{"plain", plain}, std::pair{"truth", truth}}) {
@@ -57,6 +57,9 @@ TEST(Stamps, RoundTripsWithAndWithoutTruth) {
       EXPECT_NEAR(back.value[i].truth->u_px, stamps[i].truth->u_px, 1e-9);
       EXPECT_NEAR(back.value[i].truth->v_px, stamps[i].truth->v_px, 1e-9);
       EXPECT_NEAR(back.value[i].truth->area_px, stamps[i].truth->area_px, 1e-9);
+      if (stamps[i].truth->visible) {
+        EXPECT_EQ(back.value[i].truth->whole, stamps[i].truth->whole);
+      }
     }
   }
   EXPECT_EQ(testing::ReadFile((dir.path() / "plain.csv").string()).substr(0, 10), "frame,utc\n");

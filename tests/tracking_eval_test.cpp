@@ -70,6 +70,17 @@ TEST(EvaluateTracking, DetectionsWhenNothingIsVisibleAreFalse) {
   EXPECT_EQ(e.cameras[0].false_tracks, 1);
 }
 
+TEST(EvaluateTracking, FramesWithTheAircraftCutByTheEdgeAreNotTrackable) {
+  auto truth_a = MovingTruth("a", 30), truth_b = MovingTruth("b", 30);
+  for (auto& f : truth_b.frames) f.whole = f.frame < 20;  // b's view cuts it from frame 20
+  io::Track2d a{"a", TimeBase::kUnixEpoch, {}};
+  for (int f = 5; f < 30; ++f) a.obs.push_back(Det(f, f * kDt, {100.0 + 2 * f, 200.0}));
+  const auto e = EvaluateTracking({a}, {truth_a, truth_b});
+  EXPECT_EQ(e.cameras[0].trackable_frames, 15);  // frames 5..19
+  EXPECT_EQ(e.cameras[0].partial_frames, 10);
+  EXPECT_EQ(e.cameras[0].tracked_frames, 15);
+}
+
 TEST(EvaluateTracking, ATrackWithoutTruthIsAnInputError) {
   io::Track2d a{"nobody", TimeBase::kUnixEpoch, {}};
   EXPECT_THROW(EvaluateTracking({a}, {MovingTruth("a", 5)}), InputError);

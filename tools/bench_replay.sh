@@ -57,6 +57,7 @@ for s in "${scenarios[@]}"; do
       --truth "$d/sim/departure_truth_video.csv" \
       --track2d master="$d/replay/master_track2d.csv" --track2d remote="$d/replay/remote_track2d.csv" \
       --frames master="$d/sim/departure_master.avi.stamps.csv" \
-      --frames remote="$d/sim/departure_remote.avi.stamps.csv" --max-range 3000
+      --frames remote="$d/sim/departure_remote.avi.stamps.csv" --max-range 3000 ||
+      echo "(evaluate: no 3-D point to compare in $kind)"
   done
 done

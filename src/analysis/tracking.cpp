@@ -27,6 +27,7 @@ std::optional<TruthFrame> TruthAt(const CameraTruth& truth, TimeNs t) {
   out.t = t;
   out.px = (1 - w) * a.px + w * b.px;
   out.area_px = (1 - w) * a.area_px + w * b.area_px;
+  out.whole = a.whole && b.whole;
   return out;
 }
 
@@ -88,13 +89,18 @@ TrackingEvaluation EvaluateTracking(const std::vector<io::Track2d>& tracks,
     std::sort(tracked.begin(), tracked.end());
     for (const auto& f : mine.frames) {
       if (!f.visible || f.area_px < options.min_area_px) continue;
-      bool everywhere = true;
+      bool everywhere = true, whole = f.whole;
       for (const auto& other : truth) {
         if (other.camera == mine.camera) continue;
         const auto at = TruthAt(other, f.t);
         everywhere = everywhere && at && at->area_px >= options.min_area_px;
+        whole = whole && at && at->whole;
       }
       if (!everywhere) continue;
+      if (!whole) {
+        ++c.partial_frames;
+        continue;
+      }
       ++c.trackable_frames;
       if (std::binary_search(tracked.begin(), tracked.end(), f.frame)) ++c.tracked_frames;
     }
@@ -107,12 +113,12 @@ TrackingEvaluation EvaluateTracking(const std::vector<io::Track2d>& tracks,
 
 std::string FormatTracking(const TrackingEvaluation& e) {
   std::string s =
-      "| camera | trackable frames | tracked | continuity | detections | false detections | "
-      "tracks | false tracks |\n|---|---:|---:|---:|---:|---:|---:|---:|\n";
+      "| camera | trackable frames | tracked | continuity | partly out of view | detections | "
+      "false detections | tracks | false tracks |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& c : e.cameras)
-    s += fmt::format("| {} | {} | {} | {:.2f} % | {} | {} | {} | {} |\n", c.camera,
-                     c.trackable_frames, c.tracked_frames, 100 * c.continuity(), c.detections,
-                     c.false_detections, c.tracks, c.false_tracks);
+    s += fmt::format("| {} | {} | {} | {:.2f} % | {} | {} | {} | {} | {} |\n", c.camera,
+                     c.trackable_frames, c.tracked_frames, 100 * c.continuity(), c.partial_frames,
+                     c.detections, c.false_detections, c.tracks, c.false_tracks);
   s += fmt::format("continuity (worst camera) {:.2f} %, false tracks {}\n", 100 * e.continuity,
                    e.false_tracks);
   return s;

@@ -42,8 +42,12 @@ analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& p
       throw InputError(path +
                        ": has no truth columns (visible,u_true_px,v_true_px,area_true_px)"
                        "; only a simulated video's sidecar has them");
-    t.frames.push_back(
-        {s.frame, s.utc, s.truth->visible, {s.truth->u_px, s.truth->v_px}, s.truth->area_px});
+    t.frames.push_back({s.frame,
+                        s.utc,
+                        s.truth->visible,
+                        {s.truth->u_px, s.truth->v_px},
+                        s.truth->area_px,
+                        s.truth->whole});
   }
   return t;
 }

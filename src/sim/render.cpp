@@ -364,8 +364,10 @@ namespace {
 std::vector<Poly> ProjectAircraft(const camera::Camera& camera, camera::ImageSize size,
                                   const std::vector<ConvexPart>& body, const AircraftPose& pose,
                                   const Eigen::Vector3d& axis_enu,
-                                  std::optional<Eigen::Vector2d>* reference_px) {
+                                  std::optional<Eigen::Vector2d>* reference_px,
+                                  bool* cut_by_edge = nullptr) {
   std::vector<Poly> polys;
+  if (cut_by_edge) *cut_by_edge = false;
   const Eigen::Matrix3d r = EnuFromBody(pose.v_enu_mps, pose.forward_hint_enu);
   const Eigen::Vector3d c = camera.Center();
   auto usable = [&](const Eigen::Vector3d& p) {
@@ -387,9 +389,13 @@ std::vector<Poly> ProjectAircraft(const camera::Camera& camera, camera::ImageSiz
         ok = false;
         break;
       }
+      if (cut_by_edge && !size.Contains(*px)) *cut_by_edge = true;
       pts.push_back(*px);
     }
-    if (!ok) continue;
+    if (!ok) {
+      if (cut_by_edge) *cut_by_edge = true;
+      continue;
+    }
     if (auto poly = ClipToImage(ConvexHull(pts), size)) polys.push_back(std::move(*poly));
   }
   return polys;
@@ -445,11 +451,14 @@ RenderedFrame SceneRenderer::Render(const SceneState& state, std::mt19937_64& rn
     out.truth.range_m = (pose.p_enu_m - camera_.Center()).norm();
     if (out.truth.range_m < o_.max_range_m) {
       const auto body = BodyModel(state.aircraft);
-      const auto polys = ProjectAircraft(camera_, size_, body, pose, axis, &out.truth.reference_px);
+      bool cut = false;
+      const auto polys =
+          ProjectAircraft(camera_, size_, body, pose, axis, &out.truth.reference_px, &cut);
       const Coverage c = Rasterize(polys, occluders, size_, o_.subsamples);
       if (!c.empty()) Blend(img, c, o_.aircraft_bgr);
       out.truth.unoccluded_area_px = c.unoccluded_area;
       out.truth.area_px = c.area;
+      out.truth.whole = !cut && c.area >= 0.999 * c.unoccluded_area;
       if (c.area > 1e-9) {
         out.truth.visible = true;
         out.truth.centroid_px = {c.mx / c.area, c.my / c.area};

@@ -128,7 +128,7 @@ RenderedVideo RenderVideo(const camera::Camera& camera, camera::ImageSize size,
     stamp.frame = k;
     stamp.utc = t - offset;
     stamp.truth = video::StampTruth{f.truth.visible, f.truth.centroid_px.x(),
-                                    f.truth.centroid_px.y(), f.truth.area_px};
+                                    f.truth.centroid_px.y(), f.truth.area_px, f.truth.whole};
     out.frames.push_back(stamp);
     out.truth.push_back(f.truth);
   }

@@ -42,8 +42,9 @@ io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
         "{}:{}: truth columns must come together: visible,u_true_px,v_true_px,area_true_px", path,
         first + 1));
   }
+  const int c_whole = has_truth ? csv::Column(header, "whole_in_view") : -1;
   int needed = std::max(c_frame, c_utc);
-  if (has_truth) needed = std::max({needed, c_vis, c_u, c_v, c_area});
+  if (has_truth) needed = std::max({needed, c_vis, c_u, c_v, c_area, c_whole});
   std::optional<TimeBase> base;
   int last_line = 0;
   for (size_t i = first + 1; i < lines.size(); ++i) {
@@ -89,7 +90,15 @@ io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
           reject("a visible frame needs finite u_true_px, v_true_px and area_true_px >= 0");
           continue;
         }
-        truth = {true, *u, *v, *area};
+        truth = {true, *u, *v, *area, true};
+        if (c_whole >= 0) {
+          const auto whole = cells[c_whole];
+          if (whole != "0" && whole != "1") {
+            reject(fmt::format("whole_in_view '{}' is not 0 or 1", whole));
+            continue;
+          }
+          truth.whole = whole == "1";
+        }
       }
       s.truth = truth;
     }
@@ -121,15 +130,16 @@ void WriteFrameStamps(const std::string& path, const std::vector<FrameStamp>& st
   if (!out) throw InputError(path + ": cannot open for writing");
   bool truth = false;
   for (const auto& s : stamps) truth = truth || s.truth.has_value();
-  out << (truth ? "frame,utc,visible,u_true_px,v_true_px,area_true_px\n" : "frame,utc\n");
+  out << (truth ? "frame,utc,visible,u_true_px,v_true_px,area_true_px,whole_in_view\n"
+                : "frame,utc\n");
   for (const auto& s : stamps) {
     out << s.frame << ',' << FormatUtc(s.utc, base);
     if (truth) {
       if (s.truth && s.truth->visible)
-        out << fmt::format(",1,{:.4f},{:.4f},{:.2f}", s.truth->u_px, s.truth->v_px,
-                           s.truth->area_px);
+        out << fmt::format(",1,{:.4f},{:.4f},{:.2f},{}", s.truth->u_px, s.truth->v_px,
+                           s.truth->area_px, s.truth->whole ? 1 : 0);
       else
-        out << ",0,,,";
+        out << ",0,,,,";
     }
     out << '\n';
   }

@@ -22,6 +22,7 @@ struct TruthFrame {
   bool visible = false;  // in front of the camera and inside the image
   Eigen::Vector2d px{0, 0};
   double area_px = 0.0;  // silhouette area, pixels
+  bool whole = true;     // the whole silhouette is in the image and unhidden
 };
 
 struct CameraTruth {
@@ -43,8 +44,12 @@ struct TrackingOptions {
 
 struct CameraTracking {
   std::string camera;
-  int trackable_frames = 0;  // aircraft ≥ min_area_px here and in every other camera
-  int tracked_frames = 0;    // of those, with a correct detection
+  // Aircraft ≥ min_area_px here and in every other camera, and whole in
+  // view in all of them (one cut by the image edge or behind the occluder
+  // has no unbiased centroid, and the tracker rightly coasts).
+  int trackable_frames = 0;
+  int partial_frames = 0;  // ≥ min_area_px everywhere but cut or hidden somewhere
+  int tracked_frames = 0;  // of those, with a correct detection
   int detections = 0;
   int correct_detections = 0;
   int false_detections = 0;

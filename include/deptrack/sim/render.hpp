@@ -91,8 +91,9 @@ struct SceneState {
 struct FrameTruth {
   bool visible = false;  // some silhouette inside the image and not occluded
   Eigen::Vector2d centroid_px{0, 0};
-  double area_px = 0.0;                         // visible silhouette area, pixels
-  double unoccluded_area_px = 0.0;              // silhouette inside the image before the occluder
+  double area_px = 0.0;             // visible silhouette area, pixels
+  double unoccluded_area_px = 0.0;  // silhouette inside the image before the occluder
+  bool whole = false;  // all of the silhouette is inside the image and nothing hides it
   std::optional<Eigen::Vector2d> reference_px;  // projection of the trajectory point
   Eigen::Vector2d shake_px{0, 0};               // image translation applied this frame
   double range_m = 0.0;                         // camera → aircraft

@@ -5,7 +5,7 @@
 // muxers rewrite them); the sidecar is what the camera logged. Simulated
 // videos add the truth of each frame.
 //
-//   frame,utc[,visible,u_true_px,v_true_px,area_true_px]
+//   frame,utc[,visible,u_true_px,v_true_px,area_true_px[,whole_in_view]]
 //   0,2013-07-26T11:29:13.000000000Z,0,,,
 //   1,2013-07-26T11:29:13.066666667Z,1,312.4180,436.0021,141.3
 //
@@ -28,6 +28,9 @@ struct StampTruth {
   double u_px = 0.0;  // silhouette centroid, pixels (when visible)
   double v_px = 0.0;
   double area_px = 0.0;  // visible silhouette area, pixels
+  // All of the silhouette is in the image and unhidden (not cut by the
+  // image edge or the occluder); optional column whole_in_view, default 1.
+  bool whole = true;
 };
 
 struct FrameStamp {
