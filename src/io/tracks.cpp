@@ -131,8 +131,8 @@ ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& c
                       "area_px[,state])",
                       path, first + 1, name));
   }
-  const int needed = std::max({c_utc, c_frame, c_u, c_v, c_area, c_state, c_box[0], c_box[1],
-                               c_box[2], c_box[3]});
+  const int needed =
+      std::max({c_utc, c_frame, c_u, c_v, c_area, c_state, c_box[0], c_box[1], c_box[2], c_box[3]});
   TimeBaseGuard guard;
   std::vector<Observation2d> rows;
   std::vector<int> row_lines;
@@ -200,8 +200,8 @@ void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
   if (!out) throw InputError(path + ": cannot open for writing");
   out << "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state\n";
   for (const auto& o : track.obs) {
-    out << fmt::format("{},{},{:.4f},{:.4f},{:.1f},", FormatUtc(o.t, track.base), o.frame,
-                       o.px.x(), o.px.y(), o.area_px);
+    out << fmt::format("{},{},{:.4f},{:.4f},{:.1f},", FormatUtc(o.t, track.base), o.frame, o.px.x(),
+                       o.px.y(), o.area_px);
     if (o.bbox.empty())
       out << ",,,,";
     else

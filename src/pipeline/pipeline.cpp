@@ -154,8 +154,7 @@ struct Pipeline::Impl {
       }
       int next = -1;
       for (int i = 0; i < n; ++i)
-        if (head[i] && (next < 0 || gps_time(i, *head[i]) < gps_time(next, *head[next])))
-          next = i;
+        if (head[i] && (next < 0 || gps_time(i, *head[i]) < gps_time(next, *head[next]))) next = i;
       if (next < 0) {
         bool all_ended = true;
         for (int i = 0; i < n; ++i) all_ended = all_ended && ended[i];

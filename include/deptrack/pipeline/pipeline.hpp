@@ -34,10 +34,10 @@
 namespace deptrack::pipeline {
 
 struct CameraStream {
-  std::string name;                             // "master", "remote", ...
-  std::unique_ptr<video::FrameSource> source;   // owned by the pipeline
-  const camera::Camera* camera = nullptr;       // not owned; outlives the pipeline
-  double clock_offset_s = 0.0;                  // stamp + offset = GPS time
+  std::string name;                            // "master", "remote", ...
+  std::unique_ptr<video::FrameSource> source;  // owned by the pipeline
+  const camera::Camera* camera = nullptr;      // not owned; outlives the pipeline
+  double clock_offset_s = 0.0;                 // stamp + offset = GPS time
   track::TrackerOptions tracker;
 };
 

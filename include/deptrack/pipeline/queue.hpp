@@ -20,12 +20,13 @@
 // Thread safety: exactly one thread calls Push/Close and exactly one other
 // thread calls Pop; the counters may be read from any thread.
 
+#include <readerwriterqueue/readerwritercircularbuffer.h>
+
 #include <atomic>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
-#include <readerwriterqueue/readerwritercircularbuffer.h>
 #include <stdexcept>
 #include <string_view>
 
