@@ -62,23 +62,27 @@ TEST(BoundedQueue, DropOldestKeepsTheNewestAndCountsEveryDrop) {
   EXPECT_EQ(c.pushed, c.popped + c.dropped);
 }
 
-TEST(BoundedQueue, DropOldestWithAFastConsumerDropsNothing) {
-  BoundedQueue<int> q(8, OverflowPolicy::kDropOldest);
-  std::atomic<bool> go{false};
+TEST(BoundedQueue, DropOldestWithAConsumerThatKeepsUpDropsNothing) {
+  // The consumer keeps up by construction (the producer offers the next
+  // item only when the consumer has taken the one before; no timing), so
+  // the queue never holds more than the capacity and nothing is dropped.
+  BoundedQueue<int> q(2, OverflowPolicy::kDropOldest);
+  std::atomic<int> taken{0};
   std::thread consumer([&] {
-    go = true;
     int expect = 0;
-    while (auto v = q.Pop()) EXPECT_EQ(*v, expect++);
+    while (auto v = q.Pop()) {
+      EXPECT_EQ(*v, expect++);
+      taken.fetch_add(1);
+    }
   });
-  while (!go) std::this_thread::yield();
-  for (int i = 0; i < 50; ++i) {
-    q.Push(i);
-    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  for (int i = 0; i < 500; ++i) {
+    EXPECT_TRUE(q.Push(i));
+    while (taken.load() <= i) std::this_thread::yield();
   }
   q.Close();
   consumer.join();
   EXPECT_EQ(q.counters().dropped, 0);
-  EXPECT_EQ(q.counters().popped, 50);
+  EXPECT_EQ(q.counters().popped, 500);
 }
 
 TEST(BoundedQueue, PopForTellsATimeoutFromTheEnd) {
