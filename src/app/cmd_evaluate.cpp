@@ -84,8 +84,8 @@ int Run(const Options& o) {
     }
     const auto te = analysis::EvaluateTracking(tracks, frame_truth, o.tracking);
     fmt::print(
-        "\n2-D tracking against the per-frame truth (aircraft >= {:.0f} px in every "
-        "camera):\n{}",
+        "\n2-D tracking against the per-frame truth (aircraft >= {:.0f} px and wholly in view "
+        "in every camera):\n{}",
         o.tracking.min_area_px, analysis::FormatTracking(te));
   }
   return ev.n_points > 0 ? kExitOk : kExitDataErr;
