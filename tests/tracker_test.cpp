@@ -509,11 +509,25 @@ centroid = "binary"
   expect_error("diff_low_gray = 300\n", {"cams.toml", "diff_low_gray"});
 }
 
+TEST(TrackerOptionsToml, AFileWithoutATrackerTableOrNotTomlIsRefusedNamingIt) {
+  const testing::TempDir dir;
+  for (const auto& [text, needle] :
+       {std::pair<std::string, std::string>{"[trackr]\nframe_gap = 3\n", "no [tracker] table"},
+        {"[tracker\nframe_gap = 3\n", "t.toml:1:"}}) {
+    const std::string path = dir.Write("t.toml", text);
+    try {
+      LoadTrackerOptions(path);
+      ADD_FAILURE() << "no ConfigError for " << text;
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_THROW(LoadTrackerOptions((dir.path() / "none.toml").string()), ConfigError);
+}
+
 TEST(TrackerOptionsToml, TheShippedExampleHoldsTheDefaults) {
   const std::string path = testing::RepoPath("config/tracker.toml");
-  const toml::table root = toml::parse_file(path);
-  ASSERT_TRUE(root["tracker"].is_table());
-  const TrackerOptions o = TrackerOptionsFromToml(*root["tracker"].as_table(), path);
+  const TrackerOptions o = LoadTrackerOptions(path);
   const TrackerOptions d;
   EXPECT_EQ(o.frame_gap, d.frame_gap);
   EXPECT_EQ(o.adaptive_gap, d.adaptive_gap);

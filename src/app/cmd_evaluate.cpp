@@ -25,13 +25,6 @@ struct Options {
   analysis::TrackingOptions tracking;
 };
 
-std::pair<std::string, std::string> SplitSpec(const std::string& spec, const char* option) {
-  const size_t eq = spec.find('=');
-  if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
-    throw ConfigError(fmt::format("{} '{}': expected NAME=PATH", option, spec));
-  return {spec.substr(0, eq), spec.substr(eq + 1)};
-}
-
 analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& path) {
   auto r = video::ReadFrameStamps(path);
   for (const auto& d : r.rejected) spdlog::warn("{}", d.str());
@@ -73,13 +66,13 @@ int Run(const Options& o) {
     std::vector<io::Track2d> tracks;
     std::vector<analysis::CameraTruth> frame_truth;
     for (const auto& spec : o.tracks) {
-      const auto [name, path] = SplitSpec(spec, "--track2d");
+      const auto [name, path] = SplitNamePath(spec, "--track2d");
       auto r = io::ReadTrack2dCsv(path, name);
       for (const auto& d : r.rejected) spdlog::warn("{}", d.str());
       tracks.push_back(std::move(r.value));
     }
     for (const auto& spec : o.frames) {
-      const auto [name, path] = SplitSpec(spec, "--frames");
+      const auto [name, path] = SplitNamePath(spec, "--frames");
       frame_truth.push_back(FrameTruth(name, path));
     }
     const auto te = analysis::EvaluateTracking(tracks, frame_truth, o.tracking);

@@ -3,7 +3,6 @@
 // tracks and a summary.
 #include <fmt/core.h>
 #include <spdlog/spdlog.h>
-#include <toml++/toml.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -49,33 +48,20 @@ void PrintProgress(const pipeline::Progress& p) {
 int Run(const Options& o) {
   pipeline::ReplayOptions ro;
   for (const std::string& spec : o.videos) {
-    const size_t eq = spec.find('=');
-    if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
-      throw ConfigError("--video '" + spec + "': expected NAME=PATH (e.g. master=master.avi)");
-    ro.videos.push_back({spec.substr(0, eq), spec.substr(eq + 1), ""});
+    auto [name, path] = SplitNamePath(spec, "--video");
+    ro.videos.push_back({std::move(name), std::move(path), ""});
   }
   std::vector<camera::CameraCalibration> cals;
   for (const std::string& path : o.calibs) cals.push_back(camera::LoadCalibration(path));
   const site::Site site = site::LoadSite(o.site);
-  if (!o.tracker_config.empty()) {
-    toml::table doc;
-    try {
-      doc = toml::parse_file(o.tracker_config);
-    } catch (const toml::parse_error& e) {
-      throw ConfigError(
-          fmt::format("{}:{}: {}", o.tracker_config, e.source().begin.line, e.description()));
-    }
-    const auto* table = doc["tracker"].as_table();
-    if (!table) throw ConfigError(o.tracker_config + ": no [tracker] table");
-    ro.tracker = track::TrackerOptionsFromToml(*table, o.tracker_config);
-  }
+  if (!o.tracker_config.empty()) ro.tracker = track::LoadTrackerOptions(o.tracker_config);
   ro.plane = video::ParsePlane(o.plane, "--plane");
   ro.runway_start_region = !o.configured_start_region;
   ro.pipeline.realtime = o.realtime;
   ro.pipeline.pixel_sigma_px = o.pixel_sigma_px;
   ro.pipeline.frame_queue_capacity = o.queue_capacity;
   ro.triangulation.pixel_sigma_px = o.pixel_sigma_px;
-  ro.apply_clock_offsets = !o.ignore_clock_offset;
+  ro.triangulation.apply_clock_offsets = !o.ignore_clock_offset;
   ro.out_dir = o.out;
   const bool show = o.progress || (!o.no_progress && isatty(STDERR_FILENO));
   const auto r = pipeline::RunReplay(

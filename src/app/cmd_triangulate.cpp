@@ -29,11 +29,8 @@ int Run(const Options& o) {
   std::vector<io::Track2d> tracks;
   std::vector<Diagnostic> rejected;
   for (const std::string& spec : o.tracks) {
-    const size_t eq = spec.find('=');
-    if (eq == std::string::npos || eq == 0) {
-      throw InputError("--track '" + spec + "': expected NAME=PATH (e.g. master=master.csv)");
-    }
-    auto r = io::ReadTrack2dCsv(spec.substr(eq + 1), spec.substr(0, eq));
+    const auto [name, path] = SplitNamePath(spec, "--track");
+    auto r = io::ReadTrack2dCsv(path, name);
     tracks.push_back(std::move(r.value));
     rejected.insert(rejected.end(), r.rejected.begin(), r.rejected.end());
   }

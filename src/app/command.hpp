@@ -6,6 +6,9 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <string>
+#include <utility>
+
+#include "deptrack/core/error.hpp"
 
 namespace deptrack::app {
 
@@ -21,5 +24,15 @@ inline constexpr int kExitFailure = 1;
 inline constexpr int kExitDataErr = 65;
 inline constexpr int kExitNoInput = 66;
 inline constexpr int kExitConfig = 78;
+
+// Splits an option value of the form NAME=PATH (e.g. --track master=m.csv);
+// ConfigError naming the option otherwise.
+inline std::pair<std::string, std::string> SplitNamePath(const std::string& spec,
+                                                         const std::string& option) {
+  const size_t eq = spec.find('=');
+  if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
+    throw ConfigError(option + " '" + spec + "': expected NAME=PATH (e.g. master=master.csv)");
+  return {spec.substr(0, eq), spec.substr(eq + 1)};
+}
 
 }  // namespace deptrack::app

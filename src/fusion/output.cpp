@@ -29,21 +29,17 @@ std::vector<bool> StereoSupported(const std::vector<FusedState>& states, double 
   }
   const TimeNs window = FromSeconds(window_s);
   std::vector<bool> out(states.size(), false);
+  // [lo, hi) is the states within ±window of state i; both only advance.
+  size_t lo = 0, hi = 0;
   for (size_t i = 0; i < states.size(); ++i) {
-    std::string first;
-    for (size_t j = i; j-- > 0 && states[i].t - states[j].t <= window &&
-                       states[j].segment == states[i].segment;) {
+    while (states[i].t - states[lo].t > window) ++lo;
+    while (hi < states.size() && states[hi].t - states[i].t <= window) ++hi;
+    const std::string* first = nullptr;
+    for (size_t j = lo; j < hi && !out[i]; ++j) {
+      if (states[j].segment != states[i].segment) continue;
       for (const auto& n : names[j]) {
-        if (first.empty()) first = n;
-        out[i] = out[i] || n != first;
-      }
-    }
-    for (size_t j = i; j < states.size() && states[j].t - states[i].t <= window &&
-                       states[j].segment == states[i].segment && !out[i];
-         ++j) {
-      for (const auto& n : names[j]) {
-        if (first.empty()) first = n;
-        out[i] = out[i] || n != first;
+        if (!first) first = &n;
+        if (n != *first) out[i] = true;
       }
     }
   }

@@ -62,7 +62,7 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
                                    cal.image.height));
     models.push_back(cal.MakeCamera());
     s.camera = models.back().get();
-    s.clock_offset_s = options.apply_clock_offsets ? cal.fit.clock_offset_s : 0.0;
+    s.clock_offset_s = options.triangulation.apply_clock_offsets ? cal.fit.clock_offset_s : 0.0;
     s.tracker = options.tracker;
     if (options.runway_start_region) {
       bool applied = false;
@@ -101,11 +101,9 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
 
   std::vector<io::Track2d> detections;
   for (const auto& t : r.pipeline.tracks) detections.push_back(Detections(t));
-  auto job = options.triangulation;
-  job.apply_clock_offsets = options.apply_clock_offsets;
   bool have_points = true;
   for (const auto& d : detections) have_points = have_points && !d.obs.empty();
-  if (have_points) r.raw = triangulate::RunJob(used, detections, site, job);
+  if (have_points) r.raw = triangulate::RunJob(used, detections, site, options.triangulation);
 
   if (!options.out_dir.empty()) {
     namespace fs = std::filesystem;

@@ -278,4 +278,18 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
   return o;
 }
 
+TrackerOptions LoadTrackerOptions(const std::string& path) {
+  toml::table doc;
+  try {
+    doc = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    const auto& b = e.source().begin;
+    throw ConfigError(
+        fmt::format("{}:{}:{}: TOML syntax error: {}", path, b.line, b.column, e.description()));
+  }
+  const auto* table = doc["tracker"].as_table();
+  if (!table) throw ConfigError(path + ": no [tracker] table");
+  return TrackerOptionsFromToml(*table, path);
+}
+
 }  // namespace deptrack::track

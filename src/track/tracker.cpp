@@ -171,12 +171,6 @@ struct Tracker::Impl {
     return o;
   }
 
-  // A detection's observation: the difference blob, re-measured as the
-  // silhouette in the newer frame when that is on and clean. The
-  // silhouette's window also covers the last silhouette's box: the
-  // difference of a slow or turning aircraft can show only a part of it
-  // (the fin, a wing tip). An aircraft cut by the image edge is no
-  // measurement (its centroid is biased inward): that frame coasts.
   // A coasting observation: the prediction. With silhouettes on, every
   // observation is stamped at the newer frame's time (so stamps increase
   // by frame); the prediction is moved there from the pair's midpoint.
@@ -186,6 +180,44 @@ struct Tracker::Impl {
                        f.position_px() + f.velocity_px_s() * ToSeconds(cur.utc - t), nullptr);
   }
 
+  // A box touching the image edge: its blob may go on outside the image,
+  // and its centroid is biased inward.
+  bool CutByEdge(const io::PixelBox& b) const {
+    return b.x <= 0 || b.y <= 0 || b.x + b.width >= image.width || b.y + b.height >= image.height;
+  }
+
+  // The last silhouette's box moved so its centroid is at `px`, when there
+  // is a recent one.
+  std::optional<io::PixelBox> LastSilhouetteAt(const Past& cur, const Eigen::Vector2d& px) const {
+    if (last_silhouette.empty() || cur.index - last_silhouette_frame > kSilhouetteMemoryFrames)
+      return std::nullopt;
+    const int dx = static_cast<int>(std::lround(px.x() - last_silhouette_px.x()));
+    const int dy = static_cast<int>(std::lround(px.y() - last_silhouette_px.y()));
+    return io::PixelBox{last_silhouette.x + dx, last_silhouette.y + dy, last_silhouette.width,
+                        last_silhouette.height};
+  }
+
+  std::optional<Silhouette> MeasureSilhouetteIn(const Past& cur, const io::PixelBox& box) const {
+    return MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px, opts.silhouette_sigma,
+                             opts.silhouette_min_area_px);
+  }
+
+  // The detection observation of a silhouette measured in frame `cur`; one
+  // wholly inside the image is remembered for the next frames' windows.
+  io::Observation2d SilhouetteObservation(const Past& cur, const Silhouette& sil) {
+    if (!CutByEdge(sil.bbox)) {
+      last_silhouette = sil.bbox;
+      last_silhouette_px = sil.px;
+      last_silhouette_area_px = sil.area_px;
+      last_silhouette_frame = cur.index;
+    }
+    io::Observation2d o = Observation(cur.utc, cur.index, sil.px, nullptr);
+    o.area_px = sil.area_px;
+    o.bbox = sil.bbox;
+    o.state = io::DetectionState::kDetected;
+    return o;
+  }
+
   // When the difference finds nothing usable (a resolved aircraft's
   // difference breaks into the lobes of its nose, wings and tail), look for
   // the silhouette itself where the last one was, moved to the prediction.
@@ -193,91 +225,50 @@ struct Tracker::Impl {
   // updated with it moved back to the pair's time.
   std::optional<io::Observation2d> SilhouetteAtPrediction(const Past& cur, TimeNs t,
                                                           const PixelKalman& pred) {
-    if (!opts.silhouette || last_silhouette.empty() ||
-        cur.index - last_silhouette_frame > kSilhouetteMemoryFrames)
-      return std::nullopt;
-    const Eigen::Vector2d at_cur =
-        pred.position_px() + pred.velocity_px_s() * ToSeconds(cur.utc - t);
-    const int dx = static_cast<int>(std::lround(at_cur.x() - last_silhouette_px.x()));
-    const int dy = static_cast<int>(std::lround(at_cur.y() - last_silhouette_px.y()));
-    const io::PixelBox box{last_silhouette.x + dx, last_silhouette.y + dy, last_silhouette.width,
-                           last_silhouette.height};
-    const auto sil = MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px,
-                                       opts.silhouette_sigma, opts.silhouette_min_area_px);
-    if (!sil || last_silhouette_area_px <= 0) return std::nullopt;
+    if (!opts.silhouette || last_silhouette_area_px <= 0) return std::nullopt;
+    const double lead_s = ToSeconds(cur.utc - t);
+    const auto box = LastSilhouetteAt(cur, pred.position_px() + pred.velocity_px_s() * lead_s);
+    if (!box) return std::nullopt;
+    const auto sil = MeasureSilhouetteIn(cur, *box);
+    if (!sil || CutByEdge(sil->bbox)) return std::nullopt;
     const double ratio = sil->area_px / last_silhouette_area_px;
     if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return std::nullopt;
-    const Eigen::Vector2d at_t = sil->px - pred.velocity_px_s() * ToSeconds(cur.utc - t);
+    const Eigen::Vector2d at_t = sil->px - pred.velocity_px_s() * lead_s;
     if (pred.Mahalanobis2(at_t, R()) > opts.gate_chi2) return std::nullopt;
-    const auto edge = [&](const io::PixelBox& b) {
-      return b.x <= 0 || b.y <= 0 || b.x + b.width >= image.width || b.y + b.height >= image.height;
-    };
-    if (edge(sil->bbox)) return std::nullopt;
     kf.Update(at_t, R());
     misses = coast_run = 0;
     ++stats.detections;
-    last_silhouette = sil->bbox;
-    last_silhouette_px = sil->px;
-    last_silhouette_area_px = sil->area_px;
-    last_silhouette_frame = cur.index;
-    io::Observation2d o;
-    o.t = cur.utc;
-    o.frame = cur.index;
-    o.px = sil->px;
-    o.area_px = sil->area_px;
-    o.bbox = sil->bbox;
-    o.state = io::DetectionState::kDetected;
-    return o;
+    return SilhouetteObservation(cur, *sil);
   }
 
   static constexpr int kPointLikePx = 12;  // a blob this small is centroided as is
 
+  // A detection's observation: the difference blob, re-measured as the
+  // silhouette in the newer frame when that is on and clean. The
+  // silhouette's window also covers the last silhouette's box: the
+  // difference of a slow or turning aircraft can show only a part of it
+  // (the fin, a wing tip). No unbiased centroid (a resolved aircraft
+  // without a clean silhouette, or one cut by the image edge): that frame
+  // coasts instead.
   io::Observation2d Detection(const Past& cur, TimeNs t, const Blob& blob) {
-    io::Observation2d o = Observation(t, cur.index, blob.px, &blob);
-    auto cut_by_edge = [&](const io::PixelBox& b) {
-      return b.x <= 0 || b.y <= 0 || b.x + b.width >= image.width || b.y + b.height >= image.height;
+    auto coast = [&] {
+      ++stats.coasted;
+      --stats.detections;
+      return Coast(cur, t, kf);
     };
     if (opts.silhouette) {
       io::PixelBox box = blob.bbox;
-      if (!last_silhouette.empty() &&
-          cur.index - last_silhouette_frame <= kSilhouetteMemoryFrames) {
-        // The last silhouette's box, moved to where the blob is now.
-        const int dx = static_cast<int>(std::lround(blob.px.x() - last_silhouette_px.x()));
-        const int dy = static_cast<int>(std::lround(blob.px.y() - last_silhouette_px.y()));
-        const io::PixelBox moved{last_silhouette.x + dx, last_silhouette.y + dy,
-                                 last_silhouette.width, last_silhouette.height};
-        const int x0 = std::min(box.x, moved.x), y0 = std::min(box.y, moved.y);
-        const int x1 = std::max(box.x + box.width, moved.x + moved.width);
-        const int y1 = std::max(box.y + box.height, moved.y + moved.height);
+      if (const auto moved = LastSilhouetteAt(cur, blob.px)) {
+        const int x0 = std::min(box.x, moved->x), y0 = std::min(box.y, moved->y);
+        const int x1 = std::max(box.x + box.width, moved->x + moved->width);
+        const int y1 = std::max(box.y + box.height, moved->y + moved->height);
         box = {x0, y0, x1 - x0, y1 - y0};
       }
-      if (const auto sil = MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px,
-                                             opts.silhouette_sigma, opts.silhouette_min_area_px)) {
-        if (!cut_by_edge(sil->bbox)) {
-          last_silhouette = sil->bbox;
-          last_silhouette_px = sil->px;
-          last_silhouette_area_px = sil->area_px;
-          last_silhouette_frame = cur.index;
-        }
-        o.t = cur.utc;
-        o.px = sil->px;
-        o.area_px = sil->area_px;
-        o.bbox = sil->bbox;
-      } else if (std::max(blob.bbox.width, blob.bbox.height) > kPointLikePx) {
-        // A resolved aircraft without a clean silhouette: the difference
-        // blob's centroid would be biased by its shape. Coast.
-        o = Coast(cur, t, kf);
-        ++stats.coasted;
-        --stats.detections;
-        return o;
-      }
+      if (const auto sil = MeasureSilhouetteIn(cur, box))
+        return CutByEdge(sil->bbox) ? coast() : SilhouetteObservation(cur, *sil);
+      if (std::max(blob.bbox.width, blob.bbox.height) > kPointLikePx) return coast();
     }
-    if (cut_by_edge(o.bbox)) {
-      o = Coast(cur, t, kf);
-      ++stats.coasted;
-      --stats.detections;
-    }
-    return o;
+    return CutByEdge(blob.bbox) ? coast() : Observation(t, cur.index, blob.px, &blob);
   }
 
   // The blob is the size of the track's recent blobs (area, and box within

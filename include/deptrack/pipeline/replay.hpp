@@ -31,9 +31,10 @@ struct ReplayOptions {
   // (track/start_region.hpp) instead of the tracker's configured region.
   bool runway_start_region = true;
   PipelineOptions pipeline;
-  triangulate::JobOptions triangulation;  // the raw per-frame points
-  bool apply_clock_offsets = true;        // calibrations' offsets (stamp + offset = GPS)
-  std::string out_dir;                    // empty: write nothing
+  // The raw per-frame points; its apply_clock_offsets (the calibrations'
+  // offsets, stamp + offset = GPS) holds for the fusion stage too.
+  triangulate::JobOptions triangulation;
+  std::string out_dir;  // empty: write nothing
 };
 
 struct ReplayResult {

@@ -158,6 +158,10 @@ struct TrackerOptions {
 // Validate() rejects → ConfigError naming `where` (the file), the line and
 // the key; missing keys keep their defaults.
 TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where);
+// The [tracker] table of a TOML file (config/tracker.toml). ConfigError
+// naming the file (and line and column) when it is missing, not TOML, has
+// no [tracker] table or a bad key.
+TrackerOptions LoadTrackerOptions(const std::string& path);
 
 // Counters since construction. Thread-compatible value.
 struct TrackerStats {
