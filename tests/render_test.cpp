@@ -418,7 +418,7 @@ TEST_F(RenderTest, H264VideoReadsBackWithItsSidecar) {
   CheckVideo("h264", camera_, size_, site_, 0.6);
 }
 
-TEST_F(RenderTest, VideoErrorsNameThePathAndCodec) {
+TEST_F(RenderTest, VideoErrorsNameThePathAndTheCause) {
   TempDir dir;
   sim::VideoOptions vo;
   vo.duration_s = 0.2;
@@ -432,7 +432,10 @@ TEST_F(RenderTest, VideoErrorsNameThePathAndCodec) {
     ADD_FAILURE() << "no error for an unwritable path";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("mjpg"), std::string::npos) << e.what();
+    // The video is written beside its final name first: the error says why
+    // that place cannot be written.
+    EXPECT_NE(std::string(e.what()).find("No such file or directory"), std::string::npos)
+        << e.what();
   }
   vo.codec = "vp9";
   EXPECT_THROW(sim::RenderVideo(camera_, size_, track, type, vo, bad), ConfigError);

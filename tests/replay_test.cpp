@@ -8,10 +8,14 @@
 #include "deptrack/pipeline/replay.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <vector>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/sim/render.hpp"
@@ -194,6 +198,70 @@ TEST(Replay, ATruncatedRecordingKeepsWhatWasTrackedAndSaysSo) {
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 65);
   EXPECT_TRUE(fs::exists(fs::path(cli_out) / "remote_track2d.csv"));
+}
+
+// kill -9 at every durable-write step of `deptrack replay` (the hook in
+// core/files.hpp): each output under its final name is the previous run's
+// file or the new complete one, never a part; the rest are dot-named
+// temporaries. The CSVs of the complete run are the reference.
+TEST(Replay, AKillDuringTheFinalWritesLeavesOnlyCompleteFiles) {
+  testing::TempDir dir;
+  const Clip& c = TheClip();
+  camera::SaveCalibration((dir.path() / "m.toml").string(), c.cals[0]);
+  camera::SaveCalibration((dir.path() / "r.toml").string(), c.cals[1]);
+  const std::string out = (dir.path() / "out").string();
+  const auto run = [&](int kill_at) {
+    const std::string cmd =
+        "DEPTRACK_FAULT_KILL_AT=" + std::to_string(kill_at) + " exec " + DEPTRACK_BINARY +
+        " replay --no-progress --site " + testing::RepoPath("config/kokc_17r.toml") + " --calib " +
+        (dir.path() / "m.toml").string() + " --calib " + (dir.path() / "r.toml").string() +
+        " --video master=" + c.videos[0] + " --video remote=" + c.videos[1] + " --out " + out +
+        " > /dev/null 2>&1";
+    return std::system(cmd.c_str());
+  };
+  const std::vector<std::string> names = {"master_track2d.csv", "remote_track2d.csv",
+                                          "points.csv",         "filtered.csv",
+                                          "smoothed.csv",       "summary.txt"};
+  ASSERT_EQ(run(0), 0);
+  std::map<std::string, std::string> complete;
+  for (const auto& n : names) complete[n] = testing::ReadFile((fs::path(out) / n).string());
+  const std::string previous = "a previous run's file\n";
+  // Six steps per file: created, half written, written, synced, renamed,
+  // folder synced. Every step of the first file, then the steps on either
+  // side of each later file's rename (each run replays the whole clip, so
+  // not all 36; fewer still under the sanitizers, which are slower).
+  const int steps = 6 * static_cast<int>(names.size());
+  std::vector<int> kill_points = {1, 2, 3, 4, 5, 6};
+#ifndef __SANITIZE_ADDRESS__
+  for (int i = 1; i < static_cast<int>(names.size()); ++i) {
+    kill_points.push_back(6 * i + 4);
+    kill_points.push_back(6 * i + 5);
+  }
+#endif
+  kill_points.push_back(steps);
+  for (const int k : kill_points) {
+    for (const auto& n : names) std::ofstream((fs::path(out) / n).string()) << previous;
+    const int status = run(k);
+    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "step " << k;
+    int renamed = 0;
+    for (const auto& n : names) {
+      const std::string now = testing::ReadFile((fs::path(out) / n).string());
+      if (now == previous) continue;
+      ++renamed;
+      if (n == "summary.txt") {  // holds wall-clock times: complete when it ends with them
+        EXPECT_NE(now.find("frames/s over all cameras\n"), std::string::npos) << now;
+      } else {
+        EXPECT_EQ(now, complete[n]) << n << " after a kill at step " << k;
+      }
+    }
+    // Files are renamed at steps 5, 11, 17, ...: exactly those before k.
+    EXPECT_EQ(renamed, (k + 1) / 6) << "step " << k;
+    for (const auto& e : fs::directory_iterator(out)) {
+      const std::string name = e.path().filename().string();
+      EXPECT_TRUE(complete.count(name) || name.front() == '.') << name;
+    }
+  }
+  EXPECT_EQ(run(steps + 1), 0);
 }
 
 TEST(Replay, AVideoOfAnotherSizeThanItsCalibrationIsRefused) {

@@ -8,6 +8,7 @@
 #include <system_error>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 
 namespace deptrack::fusion {
 
@@ -76,26 +77,7 @@ std::string FusedCsv(const std::vector<FusedState>& states, const geo::LocalFram
 void WriteFusedCsv(const std::string& path, const std::vector<FusedState>& states,
                    const geo::LocalFrame& frame, const geo::RunwayFrame& runway, TimeBase base,
                    std::string_view kind) {
-  const std::string text = FusedCsv(states, frame, runway, base, kind);
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw InputError(path + ": cannot open " + tmp + " for writing");
-    out << text;
-    out.flush();
-    if (!out) {
-      std::error_code ignored;
-      std::filesystem::remove(tmp, ignored);
-      throw InputError(path + ": write failed");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::error_code ignored;
-    std::filesystem::remove(tmp, ignored);
-    throw InputError(path + ": cannot replace with " + tmp + ": " + ec.message());
-  }
+  files::WriteFileAtomically(path, FusedCsv(states, frame, runway, base, kind));
 }
 
 }  // namespace deptrack::fusion

@@ -7,13 +7,13 @@
 
 #include <charconv>
 #include <cmath>
-#include <fstream>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 
 namespace deptrack::io::csv {
 
@@ -66,16 +66,27 @@ inline bool IsBlankOrComment(std::string_view line) {
   return t.empty() || t.front() == '#';
 }
 
-// Reads a whole text file as lines; throws InputError when it cannot be
-// opened.
-inline std::vector<std::string> ReadLines(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open for reading");
+// Splits text into lines (without the newline; a trailing '\r' is kept and
+// trimmed by the cell functions).
+inline std::vector<std::string> SplitLines(std::string_view text) {
   std::vector<std::string> lines;
-  std::string line;
-  while (std::getline(in, line)) lines.push_back(line);
-  if (in.bad()) throw InputError(path + ": read error");
+  size_t start = 0;
+  while (start < text.size()) {
+    const size_t nl = text.find('\n', start);
+    const size_t end = nl == std::string_view::npos ? text.size() : nl;
+    lines.emplace_back(text.substr(start, end - start));
+    if (nl == std::string_view::npos) break;
+    start = nl + 1;
+  }
   return lines;
+}
+
+// Reads a whole text file as lines, without a UTF-8 byte-order mark; throws
+// InputError when it cannot be read, is not a regular file or is larger than
+// files::kMaxTableBytes.
+inline std::vector<std::string> ReadLines(const std::string& path,
+                                          std::string_view what = "CSV file") {
+  return SplitLines(files::ReadTextFile(path, what, files::kMaxTableBytes));
 }
 
 // Column index by header name; -1 when absent.

@@ -10,10 +10,17 @@
 #include <thread>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 #include "deptrack/fusion/output.hpp"
 #include "deptrack/track/start_region.hpp"
 
 namespace deptrack::pipeline {
+namespace {
+std::string TrackFile(const std::string& out_dir, const std::string& camera) {
+  return out_dir + "/" + camera + "_track2d.csv";
+}
+}  // namespace
+
 namespace {
 
 // The detections only: coasting rows are the tracker's predictions, not
@@ -111,7 +118,7 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
     const auto frame = site.Frame();
     const auto runway = site.Runway();
     for (const auto& t : r.pipeline.tracks) {
-      const std::string path = options.out_dir + "/" + t.camera + "_track2d.csv";
+      const std::string path = TrackFile(options.out_dir, t.camera);
       io::WriteTrack2dCsv(path, t);
       r.files.push_back(path);
     }
@@ -129,12 +136,19 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
   r.summary = FormatReplaySummary(r);
   if (!options.out_dir.empty()) {
     const std::string path = options.out_dir + "/summary.txt";
-    std::ofstream out(path);
-    out << r.summary;
-    if (!out) throw InputError(path + ": write failed");
+    files::WriteFileAtomically(path, r.summary);
     r.files.push_back(path);
   }
   return r;
+}
+
+std::vector<std::string> ReplayOutputFiles(const std::string& out_dir,
+                                           const ReplayOptions& options) {
+  std::vector<std::string> out;
+  for (const auto& v : options.videos) out.push_back(TrackFile(out_dir, v.camera));
+  for (const char* name : {"points.csv", "filtered.csv", "smoothed.csv", "summary.txt"})
+    out.push_back(out_dir + "/" + name);
+  return out;
 }
 
 std::string FormatReplaySummary(const ReplayResult& r) {

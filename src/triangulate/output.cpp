@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 
 namespace deptrack::triangulate {
 namespace {
@@ -102,10 +103,7 @@ std::string PointsCsv(const std::vector<PointRow>& rows, TimeBase base,
 
 void WritePointsCsv(const std::string& path, const std::vector<PointRow>& rows, TimeBase base,
                     const geo::LocalFrame& frame, const geo::RunwayFrame& runway) {
-  std::ofstream out(path, std::ios::binary);
-  if (!out) throw InputError(path + ": cannot open for writing");
-  out << PointsCsv(rows, base, frame, runway);
-  if (!out) throw InputError(path + ": write failed");
+  files::WriteFileAtomically(path, PointsCsv(rows, base, frame, runway));
 }
 
 PointsSummary Summarise(const std::vector<PointRow>& rows) {

@@ -44,6 +44,12 @@ struct ReplayResult {
   std::string summary;             // human-readable, also written to summary.txt
 };
 
+// The files RunReplay writes into `out_dir`: <camera>_track2d.csv per video,
+// points.csv, filtered.csv, smoothed.csv and summary.txt. Each is written
+// whole under a temporary name and renamed (core/files.hpp).
+std::vector<std::string> ReplayOutputFiles(const std::string& out_dir,
+                                           const ReplayOptions& options);
+
 // Throws ConfigError for a video without a calibration of its name, the same
 // camera twice, fewer than two cameras, or a calibration/site mismatch;
 // InputError when a video cannot be opened or its frame size is not the
