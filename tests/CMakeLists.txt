@@ -20,3 +20,10 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
   add_dependencies(${test_name} deptrack)
   gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endforeach()
+
+# The fuzz targets' bodies (fuzz/*.cpp) compiled without libFuzzer into the
+# regression test, which replays fuzz/corpus/<target>/ and fuzz/crashes/<target>/.
+file(GLOB DEPTRACK_FUZZ_TARGET_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/fuzz/*.cpp)
+target_sources(fuzz_regression_test PRIVATE ${DEPTRACK_FUZZ_TARGET_SOURCES})
+target_include_directories(fuzz_regression_test PRIVATE ${CMAKE_SOURCE_DIR}/fuzz)
+target_compile_definitions(fuzz_regression_test PRIVATE DEPTRACK_FUZZ_DIR="${CMAKE_SOURCE_DIR}/fuzz")

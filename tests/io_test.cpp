@@ -2,6 +2,12 @@
 // trips and every kind of bad input named in the issue.
 #include <gtest/gtest.h>
 
+#include <limits>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "deptrack/analysis/evaluate.hpp"
 #include "deptrack/core/time.hpp"
 #include "deptrack/io/tracks.hpp"
 #include "support/support.hpp"
@@ -232,6 +238,269 @@ TEST(TruthCsv, WriteReadRoundTrip) {
   EXPECT_EQ(r.value.samples[1].t, truth.samples[1].t);
   EXPECT_NEAR(r.value.samples[1].lla.lat_deg, 35.42, 1e-10);
   EXPECT_NEAR(r.value.samples[1].lla.h_ellipsoid_m, 410.5, 1e-4);
+}
+
+// --- time stamps: representable range, leap seconds, checked seconds ---
+
+std::string WhyNot(std::string_view text) {
+  std::string why;
+  EXPECT_FALSE(ParseUtc(text, &why)) << text;
+  return why;
+}
+
+TEST(Time, YearsOutsideTheRangeAreRejectedNotWrapped) {
+  // 2300 would overflow int64 ns and used to come out as 1716.
+  const std::string why = WhyNot("2300-01-01T00:00:00Z");
+  EXPECT_NE(why.find("year 2300"), std::string::npos) << why;
+  EXPECT_NE(why.find("1970..2199"), std::string::npos) << why;
+  EXPECT_FALSE(ParseUtc("1969-12-31T23:59:59Z"));
+  EXPECT_FALSE(ParseUtc("9999-12-31T23:59:59Z"));
+  // The ends of the range parse to the documented limits and round-trip.
+  const auto lo = ParseUtc("1970-01-01T00:00:00Z");
+  ASSERT_TRUE(lo);
+  EXPECT_EQ(lo->t, kMinUnixNs);
+  const auto hi = ParseUtc("2199-12-31T23:59:59.999999999Z");
+  ASSERT_TRUE(hi);
+  EXPECT_EQ(hi->t, kMaxUnixNs);
+  EXPECT_EQ(FormatUtc(hi->t, TimeBase::kUnixEpoch), "2199-12-31T23:59:59.999999999Z");
+}
+
+TEST(Time, FormatNeverOverflowsAtTheInt64Limits) {
+  EXPECT_EQ(FormatUtc(std::numeric_limits<TimeNs>::max(), TimeBase::kUnixEpoch),
+            "2262-04-11T23:47:16.854775807Z");
+  EXPECT_EQ(FormatUtc(std::numeric_limits<TimeNs>::min(), TimeBase::kUnixEpoch),
+            "1677-09-21T00:12:43.145224192Z");
+  EXPECT_EQ(FormatUtc(-1, TimeBase::kUnixEpoch), "1969-12-31T23:59:59.999999999Z");
+  // Neither comes back as some other date: out of range is refused.
+  EXPECT_FALSE(ParseUtc(FormatUtc(std::numeric_limits<TimeNs>::max(), TimeBase::kUnixEpoch)));
+}
+
+TEST(Time, LeapSecondOnlyOnIersDays) {
+  EXPECT_TRUE(HasLeapSecond(2016, 12, 31));
+  EXPECT_TRUE(HasLeapSecond(1972, 6, 30));
+  EXPECT_TRUE(HasLeapSecond(2012, 6, 30));
+  EXPECT_FALSE(HasLeapSecond(2013, 7, 26));
+  EXPECT_FALSE(HasLeapSecond(2017, 12, 31));
+  EXPECT_FALSE(HasLeapSecond(1971, 12, 31));
+  // On a leap-second day 23:59:60 is the instant POSIX time calls the next
+  // day's 00:00:00.
+  const auto leap = ParseUtc("2016-12-31T23:59:60.5Z");
+  ASSERT_TRUE(leap);
+  EXPECT_EQ(leap->t, ParseUtc("2017-01-01T00:00:00.5Z")->t);
+  const std::string why = WhyNot("2013-07-26T23:59:60Z");
+  EXPECT_NE(why.find("without a leap second"), std::string::npos) << why;
+  // A leap second is never anything but 23:59:60.
+  EXPECT_NE(WhyNot("2016-12-31T12:00:60Z").find("23:59:60"), std::string::npos);
+}
+
+TEST(Time, BareTimeOfDayRefusesSecondSixty) {
+  const std::string why = WhyNot("23:59:60");
+  EXPECT_NE(why.find("without a date"), std::string::npos) << why;
+  EXPECT_FALSE(ParseUtc("235960.5"));
+  EXPECT_TRUE(ParseUtc("23:59:59.999999999"));
+}
+
+TEST(Time, CheckedSecondsRefuseWhatDoesNotFit) {
+  EXPECT_EQ(FromSecondsChecked(0.25), 250'000'000);
+  EXPECT_EQ(FromSecondsChecked(-1.5), -1'500'000'000);
+  EXPECT_EQ(FromSecondsChecked(kMaxAbsSeconds), static_cast<TimeNs>(kMaxAbsSeconds * 1e9));
+  EXPECT_FALSE(FromSecondsChecked(1e18));
+  EXPECT_FALSE(FromSecondsChecked(-1e18));
+  EXPECT_FALSE(FromSecondsChecked(std::numeric_limits<double>::infinity()));
+  EXPECT_FALSE(FromSecondsChecked(std::numeric_limits<double>::quiet_NaN()));
+  try {
+    FromSecondsOrThrow(1e18, "--clock-offset");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("--clock-offset: 1e+18 s"), std::string::npos) << e.what();
+  }
+  // The unchecked form saturates instead of overflowing.
+  EXPECT_EQ(FromSeconds(1e18), std::numeric_limits<TimeNs>::max());
+  EXPECT_EQ(FromSeconds(-1e18), std::numeric_limits<TimeNs>::min());
+  EXPECT_EQ(FromSeconds(std::numeric_limits<double>::quiet_NaN()), 0);
+}
+
+// --- text entry points, byte-order mark, cell ranges ---
+
+constexpr char kBom[] = "\xEF\xBB\xBF";
+
+// The first diagnostic's str(), or "" when there is none.
+template <typename T>
+std::string FirstRejected(const io::ReadResult<T>& r) {
+  return r.rejected.empty() ? std::string() : r.rejected.front().str();
+}
+
+TEST(Track2dCsv, TextEntryPointSkipsAByteOrderMark) {
+  const std::string body = "utc,frame,u_px,v_px,area_px\n11:29:13,1,100,200,30\n";
+  const auto r = io::ParseTrack2dCsv(std::string(kBom) + body, "bom.csv", "master");
+  EXPECT_TRUE(r.rejected.empty()) << FirstRejected(r);
+  ASSERT_EQ(r.value.obs.size(), 1u);
+  EXPECT_EQ(r.value.obs[0].px, Eigen::Vector2d(100, 200));
+  EXPECT_EQ(r.value.camera, "master");
+}
+
+TEST(Track2dCsv, PathVersionSkipsAByteOrderMark) {
+  TempDir dir;
+  const auto path = dir.Write(
+      "b.csv", std::string(kBom) + "utc,frame,u_px,v_px,area_px\n" + "11:29:13,1,100,200,30\n");
+  EXPECT_EQ(io::ReadTrack2dCsv(path, "m").value.obs.size(), 1u);
+}
+
+TEST(Track2dCsv, OutOfRangeCellsAreRejectedNamingLineAndColumn) {
+  const auto r = io::ParseTrack2dCsv(
+      "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state\n"
+      "11:29:13.0,1,100,200,30,,,,,detected\n"
+      "11:29:13.1,2,1e300,200,30,,,,,\n"           // line 3: u beyond 1e5 px
+      "11:29:13.2,3,100,-100001,30,,,,,\n"         // line 4: v beyond -1e5
+      "11:29:13.3,4,100,200,-1,,,,,\n"             // line 5: negative area
+      "11:29:13.4,5,100,200,1e11,,,,,\n"           // line 6: area beyond 1e10
+      "11:29:13.5,6,100,200,30,1,2,3,-4,\n"        // line 7: negative height
+      "11:29:13.6,7,100,200,30,1,2,,,\n"           // line 8: half a box
+      "11:29:13.7,-5,100,200,30,,,,,\n"            // line 9: negative frame
+      "11:29:13.8,-1,100,200,30,0,0,100000,1,\n",  // line 10: ok, frame unknown
+      "t.csv", "m");
+  ASSERT_EQ(r.value.obs.size(), 2u);
+  EXPECT_EQ(r.value.obs[1].frame, -1);
+  EXPECT_EQ(r.value.obs[1].bbox.width, 100000);
+  ASSERT_EQ(r.rejected.size(), 7u);
+  const std::vector<std::pair<int, std::string>> expected = {
+      {3, "column 3 (u_px)"},    {4, "column 4 (v_px)"},   {5, "column 5 (area_px)"},
+      {6, "column 5 (area_px)"}, {7, "column 9 (bbox_h)"}, {8, "column 8 (bbox_w)"},
+      {9, "column 2 (frame)"}};
+  for (size_t k = 0; k < expected.size(); ++k) {
+    EXPECT_EQ(r.rejected[k].file, "t.csv");
+    EXPECT_EQ(r.rejected[k].line, expected[k].first) << r.rejected[k].str();
+    EXPECT_NE(r.rejected[k].message.find(expected[k].second), std::string::npos)
+        << r.rejected[k].str();
+  }
+  EXPECT_NE(r.rejected[0].message.find("outside the plausible range"), std::string::npos);
+}
+
+TEST(Track2dCsv, BadStampsSayWhy) {
+  const auto r = io::ParseTrack2dCsv(
+      "utc,frame,u_px,v_px,area_px\n"
+      "2300-01-01T00:00:00Z,1,1,1,1\n"
+      "2013-07-26T23:59:60Z,2,1,1,1\n"
+      "2013-07-26T11:00:00Z,3,1,1,1\n",
+      "t.csv", "m");
+  ASSERT_EQ(r.value.obs.size(), 1u);
+  ASSERT_EQ(r.rejected.size(), 2u);
+  EXPECT_NE(r.rejected[0].str().find("t.csv:2: column 1 (utc)"), std::string::npos)
+      << r.rejected[0].str();
+  EXPECT_NE(r.rejected[0].message.find("year 2300"), std::string::npos);
+  EXPECT_NE(r.rejected[1].message.find("without a leap second"), std::string::npos)
+      << r.rejected[1].str();
+}
+
+TEST(DissertationCsv, TextEntryPointWithBomAndRangeChecks) {
+  const auto r = io::ParseDissertationCsv(std::string(kBom) +
+                                              "Remote X,Remote Y,Remote Area,Master X,Master "
+                                              "Y,Master Area,UTC\n"
+                                              "312,436,141,330,420,150,11:29:13.2\n"
+                                              "1e300,436,141,330,420,150,11:29:13.3\n"
+                                              "312,436,141,330,420,-2,11:29:13.4\n"
+                                              "312,436,141,330,420,150,23:59:60\n",
+                                          "d.csv");
+  EXPECT_EQ(r.value.master.obs.size(), 1u);
+  EXPECT_EQ(r.value.remote.obs.size(), 1u);
+  ASSERT_EQ(r.rejected.size(), 3u);
+  EXPECT_NE(r.rejected[0].str().find("d.csv:3: column 1 (remote x)"), std::string::npos)
+      << r.rejected[0].str();
+  EXPECT_NE(r.rejected[1].str().find("d.csv:4: column 6 (master area)"), std::string::npos)
+      << r.rejected[1].str();
+  EXPECT_NE(r.rejected[2].str().find("d.csv:5: column 7 (UTC)"), std::string::npos)
+      << r.rejected[2].str();
+}
+
+TEST(DissertationCsv, NegativeLayoutColumnIsAnInputError) {
+  io::DissertationLayout layout;
+  layout.utc = -1;
+  EXPECT_THROW(io::ParseDissertationCsv("1,2,3,4,5,6,11:00:00\n", "d.csv", layout), InputError);
+}
+
+TEST(TruthCsv, TextEntryPointWithBom) {
+  const auto r = io::ParseTruthCsv(std::string(kBom) +
+                                       "utc,lat_deg,lon_deg,h_ellipsoid_m\n"
+                                       "2013-07-26T11:29:13Z,35.4,-97.6,365.3\n",
+                                   "truth.csv", std::nullopt);
+  EXPECT_TRUE(r.rejected.empty()) << FirstRejected(r);
+  ASSERT_EQ(r.value.samples.size(), 1u);
+  EXPECT_DOUBLE_EQ(r.value.samples[0].lla.h_ellipsoid_m, 365.3);
+}
+
+TEST(TruthCsv, LatLonHeightRangesAfterUnitConversion) {
+  const auto r = io::ParseTruthCsv(
+      "utc,lat_deg,lon_deg,h_msl_ft\n"
+      "11:29:13,35.4,-97.6,1200\n"     // ok: 365.76 m MSL - 27 m
+      "11:29:14,90.5,-97.6,1200\n"     // line 3: latitude
+      "11:29:15,35.4,-180.5,1200\n"    // line 4: longitude (within 360 once accepted)
+      "11:29:16,35.4,-97.6,400000\n"   // line 5: 121.9 km, above 100 km
+      "11:29:17,35.4,-97.6,-4000\n"    // line 6: -1246 m, below -1000 m
+      "11:29:18,35.4,-97.6,1e300\n"    // line 7: absurd
+      "11:29:19,35.4,-97.6,328000\n",  // ok: 99.97 km - 27 m
+      "truth.csv", -27.0);
+  ASSERT_EQ(r.value.samples.size(), 2u);
+  EXPECT_NEAR(r.value.samples[0].lla.h_ellipsoid_m, 1200 * 0.3048 - 27.0, 1e-9);
+  ASSERT_EQ(r.rejected.size(), 5u);
+  const std::vector<std::pair<int, std::string>> expected = {{3, "column 2 (lat_deg)"},
+                                                             {4, "column 3 (lon_deg)"},
+                                                             {5, "column 4 (h_msl_ft)"},
+                                                             {6, "column 4 (h_msl_ft)"},
+                                                             {7, "column 4 (h_msl_ft)"}};
+  for (size_t k = 0; k < expected.size(); ++k) {
+    EXPECT_EQ(r.rejected[k].line, expected[k].first) << r.rejected[k].str();
+    EXPECT_NE(r.rejected[k].message.find(expected[k].second), std::string::npos)
+        << r.rejected[k].str();
+  }
+  EXPECT_NE(r.rejected[2].message.find("ellipsoidal height"), std::string::npos);
+}
+
+TEST(TruthCsv, EcefOutsideTheShellOrHeightRangeIsRejected) {
+  const auto r = io::ParseTruthCsv(
+      "utc,x_ecef_m,y_ecef_m,z_ecef_m\n"
+      "2013-07-26T11:29:13Z,-688831.8,-5159188.4,3674585.5\n"  // KOKC, 365 m: ok
+      "2013-07-26T11:29:14Z,0,0,0\n"                           // the earth's centre
+      "2013-07-26T11:29:15Z,6900000,0,0\n"                     // 522 km up
+      "2013-07-26T11:29:16Z,1e300,0,0\n",
+      "ecef.csv", std::nullopt);
+  EXPECT_EQ(r.value.samples.size(), 1u);
+  ASSERT_EQ(r.rejected.size(), 3u);
+  EXPECT_NE(r.rejected[0].message.find("not near the surface"), std::string::npos);
+  EXPECT_NE(r.rejected[1].message.find("ellipsoidal height"), std::string::npos)
+      << r.rejected[1].str();
+  EXPECT_NE(r.rejected[2].message.find("column 2 (x_ecef_m)"), std::string::npos)
+      << r.rejected[2].str();
+}
+
+TEST(TruthCsv, AbsurdGeoidSeparationIsAnInputError) {
+  EXPECT_THROW(io::ParseTruthCsv("utc,lat_deg,lon_deg,h_msl_m\n", "t.csv", 1e300), InputError);
+  EXPECT_THROW(io::ParseTruthCsv("utc,lat_deg,lon_deg,h_msl_m\n", "t.csv",
+                                 std::numeric_limits<double>::quiet_NaN()),
+               InputError);
+}
+
+TEST(PointsCsv, TextEntryPointWithBomAndEnuRanges) {
+  const auto r = analysis::ParsePointsCsv(
+      std::string(kBom) +
+          "utc,e_m,n_m,u_m,sigma_e_m,sigma_n_m,sigma_u_m,status\n"
+          "2013-07-26T11:29:13.2Z,100,-20,5,1,2,0.5,ok\n"
+          "2013-07-26T11:29:13.3Z,1e300,-20,5,1,2,0.5,ok\n"  // line 3: E beyond 1e6 m
+          "2013-07-26T11:29:13.4Z,100,-20,5,1,-2,0.5,ok\n"   // line 4: negative sigma
+          "2013-07-26T11:29:13.5Z,100,-20,5,1,,,smoothed\n"  // line 5: one sigma of three
+          "2013-07-26T11:29:13.6Z,100,-20,5,,,,filtered\n"   // ok, no sigma
+          "2013-07-26T11:29:13.7Z,,,,,,,monocular\n",        // counted, not a point
+      "points.csv");
+  ASSERT_EQ(r.value.points.size(), 2u);
+  EXPECT_EQ(r.value.rows, 6);
+  EXPECT_EQ(r.value.points[0].sigma_enu_m, Eigen::Vector3d(1, 2, 0.5));
+  EXPECT_EQ(r.value.points[1].sigma_enu_m, Eigen::Vector3d::Constant(-1));
+  ASSERT_EQ(r.rejected.size(), 3u);
+  EXPECT_NE(r.rejected[0].str().find("points.csv:3: column 2 (e_m)"), std::string::npos)
+      << r.rejected[0].str();
+  EXPECT_NE(r.rejected[1].str().find("points.csv:4: column 6 (sigma_n_m)"), std::string::npos)
+      << r.rejected[1].str();
+  EXPECT_NE(r.rejected[2].str().find("points.csv:5: column 6 (sigma_n_m)"), std::string::npos)
+      << r.rejected[2].str();
 }
 
 }  // namespace

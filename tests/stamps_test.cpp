@@ -1,11 +1,14 @@
 // Tests of the video timestamp sidecar (<video>.stamps.csv).
 #include "deptrack/video/stamps.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <opencv2/videoio.hpp>
 #include <string>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/video/source.hpp"
 #include "support/support.hpp"
 
 namespace deptrack {
@@ -130,6 +133,135 @@ TEST(Stamps, HeaderMustNameFrameAndUtc) {
   EXPECT_NE(ErrorOf(dir.Write("b.csv", "")).find("empty file"), std::string::npos);
   EXPECT_NE(ErrorOf(dir.Write("c.csv", "frame,utc,visible\n")).find("truth columns"),
             std::string::npos);
+}
+
+constexpr char kBom[] = "\xEF\xBB\xBF";
+
+std::string ParseError(const std::string& text) {
+  try {
+    video::ParseFrameStamps(text, "v.stamps.csv");
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Stamps, TextEntryPointSkipsAByteOrderMark) {
+  TimeBase base = TimeBase::kTimeOfDay;
+  const auto r = video::ParseFrameStamps(std::string(kBom) +
+                                             "frame,utc\n0,2013-07-26T11:29:13Z\n"
+                                             "1,2013-07-26T11:29:13.066666667Z\n",
+                                         "v.stamps.csv", &base);
+  EXPECT_TRUE(r.rejected.empty());
+  ASSERT_EQ(r.value.size(), 2u);
+  EXPECT_EQ(base, TimeBase::kUnixEpoch);
+  EXPECT_EQ(r.value[1].utc - r.value[0].utc, 66'666'667);
+}
+
+TEST(Stamps, AGapOfMoreThanAMinuteIsRefusedNamingTheLine) {
+  const std::string msg = ParseError(
+      "frame,utc\n"
+      "0,11:29:13.000\n"
+      "1,11:29:13.066\n"
+      "2,11:30:13.067\n");  // 60.001 s later
+  EXPECT_NE(msg.find("v.stamps.csv:4:"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("60.001 s after"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("line 3"), std::string::npos) << msg;
+  // Exactly the limit is still a recording (a camera that paused).
+  EXPECT_EQ(ParseError("frame,utc\n0,11:29:13\n1,11:30:13\n"), "");
+}
+
+TEST(Stamps, ADayJumpIsRefused) {
+  const std::string msg = ParseError(
+      "frame,utc\n"
+      "0,2013-07-26T11:29:13.000Z\n"
+      "1,2013-07-27T11:29:13.066Z\n");
+  EXPECT_NE(msg.find("v.stamps.csv:3:"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("clock jump"), std::string::npos) << msg;
+}
+
+TEST(Stamps, OutOfRangeCellsAreRejectedNamingTheColumn) {
+  const auto r = video::ParseFrameStamps(
+      "frame,utc,visible,u_true_px,v_true_px,area_true_px\n"
+      "0,11:29:13.000,1,320,240,100\n"
+      "1,11:29:13.066,1,1e300,240,100\n"  // line 3: u
+      "2,11:29:13.133,1,320,240,-1\n"     // line 4: area
+      "1e17,11:29:13.2,0,,,\n"            // line 5: frame beyond 9e15
+      "3,23:59:60,0,,,\n"                 // line 6: leap second without a date
+      "4,11:29:13.266,0,,,\n",
+      "v.stamps.csv");
+  ASSERT_EQ(r.value.size(), 2u);
+  ASSERT_EQ(r.rejected.size(), 4u);
+  EXPECT_EQ(r.rejected[0].line, 3);
+  EXPECT_NE(r.rejected[0].message.find("column 4 (u_true_px)"), std::string::npos)
+      << r.rejected[0].str();
+  EXPECT_EQ(r.rejected[1].line, 4);
+  EXPECT_NE(r.rejected[1].message.find("column 6 (area_true_px)"), std::string::npos)
+      << r.rejected[1].str();
+  EXPECT_EQ(r.rejected[2].line, 5);
+  EXPECT_NE(r.rejected[2].message.find("column 1 (frame)"), std::string::npos)
+      << r.rejected[2].str();
+  EXPECT_EQ(r.rejected[3].line, 6);
+  EXPECT_NE(r.rejected[3].message.find("column 2 (utc)"), std::string::npos) << r.rejected[3].str();
+}
+
+TEST(Stamps, ADirectoryIsNotASidecar) {
+  TempDir dir;
+  EXPECT_THROW(video::ReadFrameStamps(dir.path().string()), InputError);
+}
+
+// A 5-frame MJPEG AVI, and sidecars with 4, 5 and 6 stamps for it.
+class VideoFrameCount : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    video_ = (dir_.path() / "clip.avi").string();
+    cv::VideoWriter w(video_, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 15, {64, 48});
+    ASSERT_TRUE(w.isOpened());
+    for (int i = 0; i < 5; ++i) w.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(40 * i, 100, 200)));
+  }
+  std::string Sidecar(int n) {
+    std::string text = "frame,utc\n";
+    for (int i = 0; i < n; ++i) text += fmt::format("{},11:29:13.{:03d}\n", i, 100 * i);
+    return dir_.Write(fmt::format("s{}.csv", n), text);
+  }
+  std::string OpenError(const std::string& stamps) {
+    video::VideoFileOptions o;
+    o.stamps_path = stamps;
+    try {
+      video::OpenVideoFile(video_, o);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "";
+  }
+  TempDir dir_;
+  std::string video_;
+};
+
+TEST_F(VideoFrameCount, MatchingSidecarOpens) {
+  video::VideoFileOptions o;
+  o.stamps_path = Sidecar(5);
+  const auto source = video::OpenVideoFile(video_, o);
+  EXPECT_EQ(source->expected_frames(), 5);
+  int n = 0;
+  while (source->Next()) ++n;
+  EXPECT_EQ(n, 5);
+}
+
+TEST_F(VideoFrameCount, FewerStampsThanFramesNamesBothFilesAndCounts) {
+  const auto stamps = Sidecar(4);
+  const std::string msg = OpenError(stamps);
+  EXPECT_NE(msg.find(stamps + ": 4 frame stamps"), std::string::npos) << msg;
+  EXPECT_NE(msg.find(video_ + " has 5 frames"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("too few"), std::string::npos) << msg;
+}
+
+TEST_F(VideoFrameCount, MoreStampsThanFramesNamesBothFilesAndCounts) {
+  const auto stamps = Sidecar(6);
+  const std::string msg = OpenError(stamps);
+  EXPECT_NE(msg.find(stamps + ": 6 frame stamps"), std::string::npos) << msg;
+  EXPECT_NE(msg.find(video_ + " has 5 frames"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("too many"), std::string::npos) << msg;
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <string_view>
 
+#include "io/cells.hpp"
 #include "io/csv.hpp"
 
 namespace deptrack::analysis {
@@ -46,7 +47,14 @@ struct Accumulators {
 }  // namespace
 
 io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path, bool include_monocular) {
-  const auto lines = csv::ReadLines(path);
+  return ParsePointsCsv(files::ReadTextFile(path, "points CSV", files::kMaxTableBytes), path,
+                        include_monocular);
+}
+
+io::ReadResult<PointTrack> ParsePointsCsv(const std::string& text, const std::string& path,
+                                          bool include_monocular) {
+  namespace cells = io::cells;
+  const auto lines = cells::TextLines(text);
   io::ReadResult<PointTrack> result;
   size_t first = 0;
   while (first < lines.size() && csv::IsBlankOrComment(lines[first])) ++first;
@@ -59,46 +67,65 @@ io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path, bool include_m
   if (c_t < 0 || c_e < 0 || c_n < 0 || c_u < 0 || c_status < 0)
     throw InputError(
         fmt::format("{}:{}: not a points file (need utc,e_m,n_m,u_m,...,status)", path, first + 1));
+  const bool has_sigma = c_se >= 0 && c_sn >= 0 && c_su >= 0;
   std::optional<TimeBase> base;
   for (size_t i = first + 1; i < lines.size(); ++i) {
     if (csv::IsBlankOrComment(lines[i])) continue;
     const int line_no = static_cast<int>(i + 1);
-    const auto cells = csv::Split(lines[i]);
+    const auto row = csv::Split(lines[i]);
     ++result.value.rows;
-    if (cells.size() != header.size()) {
-      result.rejected.push_back(
-          {path, line_no, fmt::format("{} columns, header has {}", cells.size(), header.size())});
+    auto reject = [&](std::string msg) {
+      result.rejected.push_back({path, line_no, std::move(msg)});
+    };
+    if (row.size() != header.size()) {
+      reject(fmt::format("{} columns, header has {}", row.size(), header.size()));
       continue;
     }
     // Raw points are usable when "ok"; fused tracks mark theirs "filtered"
     // or "smoothed" ("..._mono" where one camera only saw the aircraft).
     // Everything else is a failure the writer already flagged.
-    const std::string_view status = cells[c_status];
+    const std::string_view status = row[c_status];
     const bool mono = status == "filtered_mono" || status == "smoothed_mono";
     if (mono) ++result.value.monocular_rows;
     if (status != "ok" && status != "filtered" && status != "smoothed" &&
         !(mono && include_monocular))
       continue;
-    const auto t = ParseUtc(cells[c_t]);
-    const auto e = csv::ParseDouble(cells[c_e]), n = csv::ParseDouble(cells[c_n]),
-               u = csv::ParseDouble(cells[c_u]);
-    if (!t || !e || !n || !u) {
-      result.rejected.push_back({path, line_no, "utc or a position column is malformed"});
+    std::string error;
+    const auto t = cells::Time(row, c_t, "utc", &error);
+    const auto e =
+        t ? cells::Number(row, c_e, "e_m", -io::kMaxAbsEnuM, io::kMaxAbsEnuM, "m", &error)
+          : std::nullopt;
+    const auto n =
+        e ? cells::Number(row, c_n, "n_m", -io::kMaxAbsEnuM, io::kMaxAbsEnuM, "m", &error)
+          : std::nullopt;
+    const auto u =
+        n ? cells::Number(row, c_u, "u_m", -io::kMaxAbsEnuM, io::kMaxAbsEnuM, "m", &error)
+          : std::nullopt;
+    if (!u) {
+      reject(error);
       continue;
     }
     if (!base) base = t->base;
     if (*base != t->base) {
-      result.rejected.push_back({path, line_no, "mixes a bare time of day with full dates"});
+      reject("mixes a bare time of day with full dates");
       continue;
     }
     TrackPoint p;
     p.t = t->t;
     p.p_enu_m = {*e, *n, *u};
-    p.status = std::string(cells[c_status]);
-    if (c_se >= 0 && c_sn >= 0 && c_su >= 0) {
-      const auto se = csv::ParseDouble(cells[c_se]), sn = csv::ParseDouble(cells[c_sn]),
-                 su = csv::ParseDouble(cells[c_su]);
-      if (se && sn && su) p.sigma_enu_m = {*se, *sn, *su};
+    p.status = std::string(row[c_status]);
+    // All three sigma cells empty: not given (a point without covariance).
+    if (has_sigma && !(row[c_se].empty() && row[c_sn].empty() && row[c_su].empty())) {
+      const auto se = cells::Number(row, c_se, "sigma_e_m", 0.0, io::kMaxAbsEnuM, "m", &error);
+      const auto sn = se ? cells::Number(row, c_sn, "sigma_n_m", 0.0, io::kMaxAbsEnuM, "m", &error)
+                         : std::nullopt;
+      const auto su = sn ? cells::Number(row, c_su, "sigma_u_m", 0.0, io::kMaxAbsEnuM, "m", &error)
+                         : std::nullopt;
+      if (!su) {
+        reject(error + " (sigma_e_m, sigma_n_m, sigma_u_m: all three or none)");
+        continue;
+      }
+      p.sigma_enu_m = {*se, *sn, *su};
     }
     result.value.points.push_back(p);
   }

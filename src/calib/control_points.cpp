@@ -74,7 +74,8 @@ std::vector<ControlPoint> BuildControlPoints(const std::vector<Flight>& flights,
   ControlPointStats local;
   ControlPointStats& st = stats ? *stats : local;
   std::vector<ControlPoint> out;
-  const TimeNs offset = FromSeconds(offset_s);
+  const TimeNs offset =
+      FromSecondsOrThrow(offset_s, "clock offset (video stamp + offset = GPS time)");
   for (size_t f = 0; f < flights.size(); ++f) {
     const Flight& fl = flights[f];
     std::string note;

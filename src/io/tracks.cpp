@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 
+#include "io/cells.hpp"
 #include "io/csv.hpp"
 
 namespace deptrack::io {
@@ -29,21 +30,6 @@ std::optional<DetectionState> ParseState(std::string_view s) {
   if (s == "coasting") return DetectionState::kCoasting;
   if (s == "none") return DetectionState::kNone;
   return std::nullopt;
-}
-
-// A time cell that a spreadsheet rewrote as a fraction of a day (0.4786...)
-// parses as a number in [0, 1). Say which time it would have been.
-std::string DescribeBadTime(std::string_view cell) {
-  const auto v = csv::ParseDouble(cell);
-  if (v && *v >= 0.0 && *v < 1.0) {
-    const TimeNs t = FromSeconds(*v * 86400.0);
-    return fmt::format(
-        "time cell '{}' looks like a spreadsheet day fraction (≈{}); re-export the column as text "
-        "HH:MM:SS.sss",
-        cell, FormatUtc(t, TimeBase::kTimeOfDay).substr(0, 12));
-  }
-  return fmt::format("time cell '{}' is not HH:MM:SS[.s], HHMMSS[.s] or an ISO 8601 UTC stamp",
-                     cell);
 }
 
 // Shared by the readers: sorts by time and turns repeated stamps into
@@ -88,18 +74,24 @@ struct TimeBaseGuard {
 // cells, a parseable UTC cell, the same time base as the first row. Rejects
 // the row (through `reject`) and returns nullopt when one fails.
 template <typename Reject>
-std::optional<ParsedTime> RowTime(const std::vector<std::string_view>& cells, int needed,
+std::optional<ParsedTime> ParseTimeCell(const std::vector<std::string_view>& row, int col,
+                                        std::string_view name, Reject& reject) {
+  std::string error;
+  auto t = cells::Time(row, col, name, &error);
+  if (!t) reject(error);
+  return t;
+}
+
+template <typename Reject>
+std::optional<ParsedTime> RowTime(const std::vector<std::string_view>& row, int needed,
                                   size_t header_size, int c_utc, TimeBaseGuard& guard,
                                   Reject& reject) {
-  if (static_cast<int>(cells.size()) <= needed) {
-    reject(fmt::format("{} columns, header has {}", cells.size(), header_size));
+  if (static_cast<int>(row.size()) <= needed) {
+    reject(fmt::format("{} columns, header has {}", row.size(), header_size));
     return std::nullopt;
   }
-  const auto t = ParseUtc(cells[c_utc]);
-  if (!t) {
-    reject(DescribeBadTime(cells[c_utc]));
-    return std::nullopt;
-  }
+  const auto t = ParseTimeCell(row, c_utc, "utc", reject);
+  if (!t) return std::nullopt;
   if (auto err = guard.Check(t->base)) {
     reject(*err);
     return std::nullopt;
@@ -110,7 +102,13 @@ std::optional<ParsedTime> RowTime(const std::vector<std::string_view>& cells, in
 }  // namespace
 
 ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& camera) {
-  const auto lines = csv::ReadLines(path);
+  return ParseTrack2dCsv(files::ReadTextFile(path, "2-D track CSV", files::kMaxTableBytes), path,
+                         camera);
+}
+
+ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& path,
+                                    const std::string& camera) {
+  const auto lines = cells::TextLines(text);
   ReadResult<Track2d> result;
   result.value.camera = camera;
   size_t first = 0;
@@ -139,49 +137,58 @@ ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& c
   for (size_t i = first + 1; i < lines.size(); ++i) {
     if (csv::IsBlankOrComment(lines[i])) continue;
     const int line_no = static_cast<int>(i + 1);
-    const auto cells = csv::Split(lines[i]);
+    const auto row = csv::Split(lines[i]);
     auto reject = [&](std::string msg) {
       result.rejected.push_back({path, line_no, std::move(msg)});
     };
-    const auto t = RowTime(cells, needed, header.size(), c_utc, guard, reject);
+    const auto t = RowTime(row, needed, header.size(), c_utc, guard, reject);
     if (!t) continue;
     Observation2d o;
     o.t = t->t;
-    const auto u = csv::ParseDouble(cells[c_u]), v = csv::ParseDouble(cells[c_v]),
-               area = csv::ParseDouble(cells[c_area]);
-    if (!u || !v || !area) {
-      reject(fmt::format("column '{}' is not a finite number",
-                         !u ? "u_px" : (!v ? "v_px" : "area_px")));
+    std::string error;
+    const auto u = cells::Number(row, c_u, "u_px", -kMaxAbsPixel, kMaxAbsPixel, "px", &error);
+    const auto v = u ? cells::Number(row, c_v, "v_px", -kMaxAbsPixel, kMaxAbsPixel, "px", &error)
+                     : std::nullopt;
+    const auto area =
+        v ? cells::Number(row, c_area, "area_px", 0.0, kMaxAreaPx, "px", &error) : std::nullopt;
+    if (!area) {
+      reject(error);
       continue;
     }
     o.px = {*u, *v};
     o.area_px = *area;
-    if (c_frame >= 0 && !cells[c_frame].empty()) {
-      const auto f = csv::ParseDouble(cells[c_frame]);
-      if (!f || *f != std::floor(*f)) {
-        reject(fmt::format("frame '{}' is not an integer", cells[c_frame]));
+    // -1 is how the writer says "frame not known".
+    if (c_frame >= 0 && !row[c_frame].empty() && row[c_frame] != "-1") {
+      const auto f = cells::Integer(row, c_frame, "frame", 0, kMaxFrameIndex, &error);
+      if (!f) {
+        reject(error);
         continue;
       }
-      o.frame = static_cast<std::int64_t>(*f);
+      o.frame = *f;
     }
-    if (has_box && !cells[c_box[2]].empty()) {
+    if (has_box && !(row[c_box[0]].empty() && row[c_box[1]].empty() && row[c_box[2]].empty() &&
+                     row[c_box[3]].empty())) {
+      static constexpr std::array<const char*, 4> kBoxNames = {"bbox_x", "bbox_y", "bbox_w",
+                                                               "bbox_h"};
       std::array<int, 4> b{};
       bool ok = true;
       for (size_t k = 0; k < 4 && ok; ++k) {
-        const auto x = csv::ParseDouble(cells[c_box[k]]);
-        ok = x && *x == std::floor(*x) && std::abs(*x) < 1e7;
+        const double lo = k < 2 ? -kMaxAbsPixel : 0.0;
+        const auto x = cells::Integer(row, c_box[k], kBoxNames[k], lo, kMaxAbsPixel, &error);
+        ok = x.has_value();
         if (ok) b[k] = static_cast<int>(*x);
       }
-      if (!ok || b[2] < 0 || b[3] < 0) {
-        reject("bbox_x, bbox_y, bbox_w, bbox_h must be integers (w, h >= 0)");
+      if (!ok) {
+        reject(error + " (bbox_x, bbox_y, bbox_w, bbox_h: integers, all four or none)");
         continue;
       }
       o.bbox = {b[0], b[1], b[2], b[3]};
     }
     if (c_state >= 0) {
-      const auto s = ParseState(cells[c_state]);
+      const auto s = ParseState(row[c_state]);
       if (!s) {
-        reject(fmt::format("state '{}' is not detected, coasting or none", cells[c_state]));
+        reject(fmt::format("{}: '{}' is not detected, coasting or none",
+                           cells::ColumnName(c_state, "state"), row[c_state]));
         continue;
       }
       o.state = *s;
@@ -196,8 +203,8 @@ ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& c
 }
 
 void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
-  std::ofstream out(path);
-  if (!out) throw InputError(path + ": cannot open for writing");
+  files::AtomicFile file(path);
+  std::ostream& out = file.out();
   out << "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state\n";
   for (const auto& o : track.obs) {
     out << fmt::format("{},{},{:.4f},{:.4f},{:.1f},", FormatUtc(o.t, track.base), o.frame, o.px.x(),
@@ -208,17 +215,30 @@ void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
       out << fmt::format("{},{},{},{},", o.bbox.x, o.bbox.y, o.bbox.width, o.bbox.height);
     out << StateName(o.state) << "\n";
   }
-  if (!out) throw InputError(path + ": write failed");
+  file.Commit();
 }
 
 ReadResult<DissertationTracks> ReadDissertationCsv(const std::string& path,
                                                    const DissertationLayout& layout) {
-  const auto lines = csv::ReadLines(path);
+  return ParseDissertationCsv(files::ReadTextFile(path, "dissertation CSV", files::kMaxTableBytes),
+                              path, layout);
+}
+
+ReadResult<DissertationTracks> ParseDissertationCsv(const std::string& text,
+                                                    const std::string& path,
+                                                    const DissertationLayout& layout) {
+  const std::array<int, 7> columns = {layout.remote_x, layout.remote_y, layout.remote_area,
+                                      layout.master_x, layout.master_y, layout.master_area,
+                                      layout.utc};
+  for (const int c : columns) {
+    if (c < 0 || c > 1000)
+      throw InputError(fmt::format("{}: column index {} of the layout is not in 0..1000", path, c));
+  }
+  const auto lines = cells::TextLines(text);
   ReadResult<DissertationTracks> result;
   result.value.master.camera = "master";
   result.value.remote.camera = "remote";
-  const int needed = std::max({layout.remote_x, layout.remote_y, layout.remote_area,
-                               layout.master_x, layout.master_y, layout.master_area, layout.utc});
+  const int needed = *std::max_element(columns.begin(), columns.end());
   TimeBaseGuard guard;
   std::vector<Observation2d> master, remote;
   std::vector<int> master_lines, remote_lines;
@@ -227,44 +247,43 @@ ReadResult<DissertationTracks> ReadDissertationCsv(const std::string& path,
   for (size_t i = 0; i < lines.size(); ++i) {
     if (csv::IsBlankOrComment(lines[i])) continue;
     const int line_no = static_cast<int>(i + 1);
-    const auto cells = csv::Split(lines[i]);
+    const auto row = csv::Split(lines[i]);
     // A first non-blank line whose first cell is not a number is a header.
     if (!header_skipped) {
       header_skipped = true;
-      if (layout.has_header || (!cells.empty() && !csv::ParseDouble(cells[0]))) continue;
+      if (layout.has_header || (!row.empty() && !csv::ParseDouble(row[0]))) continue;
     }
     ++data_rows;
     auto reject = [&](std::string msg) {
       result.rejected.push_back({path, line_no, std::move(msg)});
     };
-    if (static_cast<int>(cells.size()) <= needed) {
+    if (static_cast<int>(row.size()) <= needed) {
       reject(fmt::format("{} columns, the layout needs {} (remote x,y,area, master x,y,area, UTC)",
-                         cells.size(), needed + 1));
+                         row.size(), needed + 1));
       continue;
     }
-    const auto t = ParseUtc(cells[layout.utc]);
-    if (!t) {
-      reject(DescribeBadTime(cells[layout.utc]));
-      continue;
-    }
+    const auto t = ParseTimeCell(row, layout.utc, "UTC", reject);
+    if (!t) continue;
     if (auto err = guard.Check(t->base)) {
       reject(*err);
       continue;
     }
-    std::array<std::optional<double>, 6> v = {
-        csv::ParseDouble(cells[layout.remote_x]),    csv::ParseDouble(cells[layout.remote_y]),
-        csv::ParseDouble(cells[layout.remote_area]), csv::ParseDouble(cells[layout.master_x]),
-        csv::ParseDouble(cells[layout.master_y]),    csv::ParseDouble(cells[layout.master_area])};
     static constexpr std::array<const char*, 6> kNames = {"remote x", "remote y", "remote area",
                                                           "master x", "master y", "master area"};
+    std::array<double, 6> v{};
+    std::string error;
     bool ok = true;
     for (size_t k = 0; k < v.size() && ok; ++k) {
-      if (!v[k]) {
-        reject(fmt::format("{} is not a number", kNames[k]));
-        ok = false;
-      }
+      const bool is_area = k % 3 == 2;
+      const auto x = cells::Number(row, columns[k], kNames[k], is_area ? 0.0 : -kMaxAbsPixel,
+                                   is_area ? kMaxAreaPx : kMaxAbsPixel, "px", &error);
+      ok = x.has_value();
+      if (ok) v[k] = *x;
     }
-    if (!ok) continue;
+    if (!ok) {
+      reject(error);
+      continue;
+    }
     auto make = [&](double x, double y, double area) {
       Observation2d o;
       o.t = t->t;
@@ -274,9 +293,9 @@ ReadResult<DissertationTracks> ReadDissertationCsv(const std::string& path,
       o.state = area <= 0.0 ? DetectionState::kNone : DetectionState::kDetected;
       return o;
     };
-    remote.push_back(make(*v[0], *v[1], *v[2]));
+    remote.push_back(make(v[0], v[1], v[2]));
     remote_lines.push_back(line_no);
-    master.push_back(make(*v[3], *v[4], *v[5]));
+    master.push_back(make(v[3], v[4], v[5]));
     master_lines.push_back(line_no);
   }
   if (data_rows == 0) throw InputError(path + ": no data rows");
@@ -293,7 +312,17 @@ ReadResult<DissertationTracks> ReadDissertationCsv(const std::string& path,
 
 ReadResult<TruthTrack> ReadTruthCsv(const std::string& path,
                                     std::optional<double> geoid_separation_m) {
-  const auto lines = csv::ReadLines(path);
+  return ParseTruthCsv(files::ReadTextFile(path, "GPS truth CSV", files::kMaxTableBytes), path,
+                       geoid_separation_m);
+}
+
+ReadResult<TruthTrack> ParseTruthCsv(const std::string& text, const std::string& path,
+                                     std::optional<double> geoid_separation_m) {
+  if (geoid_separation_m && !(std::abs(*geoid_separation_m) <= kMaxAbsGeoidSeparationM)) {
+    throw InputError(fmt::format("{}: geoid separation {} m is outside ±{:g} m", path,
+                                 *geoid_separation_m, kMaxAbsGeoidSeparationM));
+  }
+  const auto lines = cells::TextLines(text);
   ReadResult<TruthTrack> result;
   size_t first = 0;
   while (first < lines.size() && csv::IsBlankOrComment(lines[first])) ++first;
@@ -358,42 +387,61 @@ ReadResult<TruthTrack> ReadTruthCsv(const std::string& path,
   for (size_t i = first + 1; i < lines.size(); ++i) {
     if (csv::IsBlankOrComment(lines[i])) continue;
     const int line_no = static_cast<int>(i + 1);
-    const auto cells = csv::Split(lines[i]);
+    const auto row = csv::Split(lines[i]);
     auto reject = [&](std::string msg) {
       result.rejected.push_back({path, line_no, std::move(msg)});
     };
-    const auto t = RowTime(cells, needed, header.size(), c_utc, guard, reject);
+    const auto t = RowTime(row, needed, header.size(), c_utc, guard, reject);
     if (!t) continue;
     TruthSample s;
     s.t = t->t;
+    std::string error;
+    std::string height_where;  // the column(s) a bad height is blamed on
     if (geodetic) {
-      const auto lat = csv::ParseDouble(cells[c_lat]), lon = csv::ParseDouble(cells[c_lon]),
-                 h = csv::ParseDouble(cells[c_h]);
-      if (!lat || !lon || !h) {
-        reject(fmt::format("column '{}' is not a finite number",
-                           !lat ? "lat_deg" : (!lon ? "lon_deg" : height.name)));
-        continue;
-      }
-      if (std::abs(*lat) > 90.0 || std::abs(*lon) > 360.0) {
-        reject(fmt::format("latitude {} / longitude {} out of range", *lat, *lon));
+      const auto lat = cells::Number(row, c_lat, "lat_deg", -90.0, 90.0, "deg", &error);
+      const auto lon =
+          lat ? cells::Number(row, c_lon, "lon_deg", -180.0, 180.0, "deg", &error) : std::nullopt;
+      // The height range is checked after conversion to ellipsoidal metres;
+      // this bound only keeps the conversion finite.
+      const auto h =
+          lon ? cells::Number(row, c_h, height.name, -1e9, 1e9, "", &error) : std::nullopt;
+      if (!h) {
+        reject(error);
         continue;
       }
       const geo::Height hh{*h, height.unit, height.datum};
       s.lla = {*lat, *lon, geo::EllipsoidalHeightM(hh, geoid_separation_m.value_or(0.0))};
+      height_where = cells::ColumnName(c_h, height.name);
     } else {
-      const auto x = csv::ParseDouble(cells[c_x]), y = csv::ParseDouble(cells[c_y]),
-                 z = csv::ParseDouble(cells[c_z]);
-      if (!x || !y || !z) {
-        reject("an ECEF coordinate is not a finite number");
+      const auto x =
+          cells::Number(row, c_x, "x_ecef_m", -kMaxEcefRadiusM, kMaxEcefRadiusM, "m", &error);
+      const auto y =
+          x ? cells::Number(row, c_y, "y_ecef_m", -kMaxEcefRadiusM, kMaxEcefRadiusM, "m", &error)
+            : std::nullopt;
+      const auto z =
+          y ? cells::Number(row, c_z, "z_ecef_m", -kMaxEcefRadiusM, kMaxEcefRadiusM, "m", &error)
+            : std::nullopt;
+      if (!z) {
+        reject(error);
         continue;
       }
       const Eigen::Vector3d p(*x, *y, *z);
-      if (p.norm() < 6.0e6 || p.norm() > 7.0e6) {
-        reject(fmt::format("ECEF point is {:.0f} m from the earth's centre; not near the surface",
-                           p.norm()));
+      if (!(p.norm() >= kMinEcefRadiusM && p.norm() <= kMaxEcefRadiusM)) {
+        reject(fmt::format(
+            "columns {}, {}, {} (x_ecef_m, y_ecef_m, z_ecef_m): the point is {:.0f} m from the "
+            "earth's centre; not near the surface",
+            c_x + 1, c_y + 1, c_z + 1, p.norm()));
         continue;
       }
       s.lla = geo::LlaFromEcef(p);
+      height_where = fmt::format("columns {}, {}, {} (x_ecef_m, y_ecef_m, z_ecef_m)", c_x + 1,
+                                 c_y + 1, c_z + 1);
+    }
+    if (!(s.lla.h_ellipsoid_m >= kMinHeightM && s.lla.h_ellipsoid_m <= kMaxHeightM)) {
+      reject(fmt::format(
+          "{}: ellipsoidal height {:.1f} m is outside the plausible range [{:g}, {:g}] m",
+          height_where, s.lla.h_ellipsoid_m, kMinHeightM, kMaxHeightM));
+      continue;
     }
     rows.push_back(s);
     row_lines.push_back(line_no);
@@ -405,14 +453,14 @@ ReadResult<TruthTrack> ReadTruthCsv(const std::string& path,
 }
 
 void WriteTruthCsv(const std::string& path, const TruthTrack& truth) {
-  std::ofstream out(path);
-  if (!out) throw InputError(path + ": cannot open for writing");
+  files::AtomicFile file(path);
+  std::ostream& out = file.out();
   out << "utc,lat_deg,lon_deg,h_ellipsoid_m\n";
   for (const auto& s : truth.samples) {
     out << fmt::format("{},{:.10f},{:.10f},{:.4f}\n", FormatUtc(s.t, truth.base), s.lla.lat_deg,
                        s.lla.lon_deg, s.lla.h_ellipsoid_m);
   }
-  if (!out) throw InputError(path + ": write failed");
+  file.Commit();
 }
 
 std::optional<Eigen::Vector3d> InterpolateTruthEnu(const TruthTrack& truth,

@@ -54,7 +54,8 @@ JobResult RunJob(const std::vector<camera::CameraCalibration>& calibrations,
     }
     used[k] = true;
     if (options.apply_clock_offsets && cal.fit.clock_offset_s != 0.0) {
-      const TimeNs offset = FromSeconds(cal.fit.clock_offset_s);
+      const TimeNs offset = FromSecondsOrThrow(cal.fit.clock_offset_s,
+                                               "camera '" + cal.name + "': [fit] clock_offset_s");
       for (io::Observation2d& o : t.obs) o.t += offset;
       result.warnings.push_back(
           fmt::format("camera '{}': stamps shifted by its clock offset {:+.4f} s", cal.name,

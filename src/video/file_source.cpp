@@ -71,9 +71,15 @@ class VideoFileSource final : public FrameSource {
     size_ = {first_.cols, first_.rows};
     const double reported = capture_.get(cv::CAP_PROP_FRAME_COUNT);
     expected_ = reported > 0 ? static_cast<std::int64_t>(reported) : -1;
-    if (expected_ > static_cast<std::int64_t>(stamps_.size()))
-      throw InputError(fmt::format("{}: {} has {} frame stamps for {} frames", stamps_path, path,
-                                   stamps_.size(), expected_));
+    // The sidecar has one row per frame: any difference from the container's
+    // count means the two files do not belong together (or one is cut off).
+    const auto n_stamps = static_cast<std::int64_t>(stamps_.size());
+    if (expected_ > 0 && expected_ != n_stamps) {
+      throw InputError(fmt::format(
+          "{}: {} frame stamps, but the video {} has {} frames ({} stamps); the sidecar must have "
+          "one row per frame",
+          stamps_path, n_stamps, path, expected_, expected_ > n_stamps ? "too few" : "too many"));
+    }
     if (expected_ < 0) expected_ = static_cast<std::int64_t>(stamps_.size());
   }
 

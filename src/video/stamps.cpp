@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "io/cells.hpp"
 #include "io/csv.hpp"
 
 namespace deptrack::video {
@@ -15,15 +16,23 @@ std::string StampsPathFor(const std::string& video_path) { return video_path + "
 
 io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
                                                         TimeBase* base_out) {
-  namespace csv = io::csv;
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) {
+  if (!std::filesystem::exists(path, ec)) {
     throw InputError(fmt::format(
         "{}: timestamp sidecar not found (a video needs <video>.stamps.csv with a 'frame,utc' "
         "row per frame giving each frame's UTC stamp)",
         path));
   }
-  const auto lines = csv::ReadLines(path);
+  return ParseFrameStamps(files::ReadTextFile(path, "timestamp sidecar", files::kMaxTableBytes),
+                          path, base_out);
+}
+
+io::ReadResult<std::vector<FrameStamp>> ParseFrameStamps(const std::string& text,
+                                                         const std::string& path,
+                                                         TimeBase* base_out) {
+  namespace csv = io::csv;
+  namespace cells = io::cells;
+  const auto lines = cells::TextLines(text);
   io::ReadResult<std::vector<FrameStamp>> result;
   size_t first = 0;
   while (first < lines.size() && csv::IsBlankOrComment(lines[first])) ++first;
@@ -50,22 +59,23 @@ io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
   for (size_t i = first + 1; i < lines.size(); ++i) {
     if (csv::IsBlankOrComment(lines[i])) continue;
     const int line_no = static_cast<int>(i + 1);
-    const auto cells = csv::Split(lines[i]);
+    const auto row = csv::Split(lines[i]);
     auto reject = [&](std::string msg) {
       result.rejected.push_back({path, line_no, std::move(msg)});
     };
-    if (static_cast<int>(cells.size()) <= needed) {
-      reject(fmt::format("{} columns, header has {}", cells.size(), header.size()));
+    if (static_cast<int>(row.size()) <= needed) {
+      reject(fmt::format("{} columns, header has {}", row.size(), header.size()));
       continue;
     }
-    const auto f = csv::ParseDouble(cells[c_frame]);
-    if (!f || *f != std::floor(*f) || *f < 0 || *f > 9e15) {
-      reject(fmt::format("frame '{}' is not a non-negative integer", cells[c_frame]));
+    std::string error;
+    const auto f = cells::Integer(row, c_frame, "frame", 0, io::kMaxFrameIndex, &error);
+    if (!f) {
+      reject(error);
       continue;
     }
-    const auto t = ParseUtc(cells[c_utc]);
+    const auto t = cells::Time(row, c_utc, "utc", &error);
     if (!t) {
-      reject(fmt::format("utc '{}' is not an ISO 8601 UTC stamp or HH:MM:SS[.s]", cells[c_utc]));
+      reject(error);
       continue;
     }
     if (!base) base = t->base;
@@ -74,27 +84,34 @@ io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
       continue;
     }
     FrameStamp s;
-    s.frame = static_cast<std::int64_t>(*f);
+    s.frame = *f;
     s.utc = t->t;
     if (has_truth) {
       StampTruth truth;
-      const auto vis = cells[c_vis];
+      const auto vis = row[c_vis];
       if (vis != "0" && vis != "1") {
-        reject(fmt::format("visible '{}' is not 0 or 1", vis));
+        reject(fmt::format("{}: '{}' is not 0 or 1", cells::ColumnName(c_vis, "visible"), vis));
         continue;
       }
       if (vis == "1") {
-        const auto u = csv::ParseDouble(cells[c_u]), v = csv::ParseDouble(cells[c_v]),
-                   area = csv::ParseDouble(cells[c_area]);
-        if (!u || !v || !area || *area < 0) {
-          reject("a visible frame needs finite u_true_px, v_true_px and area_true_px >= 0");
+        const auto u =
+            cells::Number(row, c_u, "u_true_px", -io::kMaxAbsPixel, io::kMaxAbsPixel, "px", &error);
+        const auto v = u ? cells::Number(row, c_v, "v_true_px", -io::kMaxAbsPixel, io::kMaxAbsPixel,
+                                         "px", &error)
+                         : std::nullopt;
+        const auto area =
+            v ? cells::Number(row, c_area, "area_true_px", 0.0, io::kMaxAreaPx, "px", &error)
+              : std::nullopt;
+        if (!area) {
+          reject("a visible frame needs u_true_px, v_true_px and area_true_px: " + error);
           continue;
         }
         truth = {true, *u, *v, *area, true};
         if (c_whole >= 0) {
-          const auto whole = cells[c_whole];
+          const auto whole = row[c_whole];
           if (whole != "0" && whole != "1") {
-            reject(fmt::format("whole_in_view '{}' is not 0 or 1", whole));
+            reject(fmt::format("{}: '{}' is not 0 or 1",
+                               cells::ColumnName(c_whole, "whole_in_view"), whole));
             continue;
           }
           truth.whole = whole == "1";
@@ -102,8 +119,9 @@ io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
       }
       s.truth = truth;
     }
-    // Out-of-order rows cannot be skipped like a bad row: the frame ↔ stamp
-    // mapping itself would be wrong, so the sidecar is refused.
+    // Out-of-order rows and implausible gaps cannot be skipped like a bad
+    // row: the frame <-> stamp mapping itself would be wrong, so the sidecar
+    // is refused.
     if (!result.value.empty()) {
       const auto& prev = result.value.back();
       if (s.frame <= prev.frame) {
@@ -116,6 +134,13 @@ io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
             "strictly increasing",
             path, line_no, FormatUtc(s.utc, *base), FormatUtc(prev.utc, *base), last_line));
       }
+      if (s.utc - prev.utc > kMaxStampGap) {
+        throw InputError(fmt::format(
+            "{}:{}: stamp {} is {:.3f} s after the previous frame's {} (line {}); more than "
+            "{:g} s between consecutive frames is not a recording (a clock jump?)",
+            path, line_no, FormatUtc(s.utc, *base), ToSeconds(s.utc - prev.utc),
+            FormatUtc(prev.utc, *base), last_line, ToSeconds(kMaxStampGap)));
+      }
     }
     result.value.push_back(s);
     last_line = line_no;
@@ -126,8 +151,8 @@ io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
 
 void WriteFrameStamps(const std::string& path, const std::vector<FrameStamp>& stamps,
                       TimeBase base) {
-  std::ofstream out(path);
-  if (!out) throw InputError(path + ": cannot open for writing");
+  files::AtomicFile file(path);
+  std::ostream& out = file.out();
   bool truth = false;
   for (const auto& s : stamps) truth = truth || s.truth.has_value();
   out << (truth ? "frame,utc,visible,u_true_px,v_true_px,area_true_px,whole_in_view\n"
@@ -143,7 +168,7 @@ void WriteFrameStamps(const std::string& path, const std::vector<FrameStamp>& st
     }
     out << '\n';
   }
-  if (!out) throw InputError(path + ": write failed");
+  file.Commit();
 }
 
 }  // namespace deptrack::video

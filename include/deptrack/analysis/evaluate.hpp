@@ -35,7 +35,14 @@ struct PointTrack {
 // u_m, sigma_e_m, sigma_n_m, sigma_u_m, status). Rows whose status is not
 // ok, filtered or smoothed (or, with include_monocular, filtered_mono or
 // smoothed_mono), or without a 3-D point, are counted but not returned.
+// Cells are checked: utc in core/time's range, e_m, n_m, u_m finite within
+// ±io::kMaxAbsEnuM, sigmas (all three, or all three empty) in [0, kMaxAbsEnuM];
+// a bad cell rejects its line naming the column.
 io::ReadResult<PointTrack> ReadPointsCsv(const std::string& path, bool include_monocular = false);
+// The same from text (UTF-8 byte-order mark skipped); `source_name` names
+// the input in messages.
+io::ReadResult<PointTrack> ParsePointsCsv(const std::string& text, const std::string& source_name,
+                                          bool include_monocular = false);
 
 struct ErrorStats {
   int n = 0;

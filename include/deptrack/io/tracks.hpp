@@ -50,6 +50,29 @@ struct TruthTrack {
   std::vector<TruthSample> samples;  // sorted by t
 };
 
+// Plausible ranges of the numbers in the CSVs. A cell that is not a finite
+// number or lies outside its range rejects the line (a Diagnostic naming the
+// file, line and column); the rest of the file is still used. Text entry
+// points (Parse*) skip a UTF-8 byte-order mark at the start.
+//   pixels: |u|, |v|, |bbox_x|, |bbox_y| <= kMaxAbsPixel; bbox_w, bbox_h in
+//           [0, kMaxAbsPixel]; areas in [0, kMaxAreaPx] (a 1e5 x 1e5 image)
+//   frame:  integer in [0, kMaxFrameIndex] (-1 or empty = not known)
+//   LLA:    latitude in [-90, 90], longitude in [-180, 180] degrees; the
+//           ellipsoidal height, after unit and datum conversion, in
+//           [kMinHeightM, kMaxHeightM]
+//   ECEF:   |p| in [kMinEcefRadiusM, kMaxEcefRadiusM], then the LLA checks
+//   ENU:    |E|, |N|, |U| and sigmas within kMaxAbsEnuM (sigmas >= 0)
+//   geoid separation (a parameter, not a cell): |N| <= kMaxAbsGeoidSeparationM
+inline constexpr double kMaxAbsPixel = 1e5;
+inline constexpr double kMaxAreaPx = 1e10;
+inline constexpr double kMaxFrameIndex = 9e15;
+inline constexpr double kMinHeightM = -1000.0;
+inline constexpr double kMaxHeightM = 100'000.0;
+inline constexpr double kMinEcefRadiusM = 6.0e6;
+inline constexpr double kMaxEcefRadiusM = 7.0e6;
+inline constexpr double kMaxAbsGeoidSeparationM = 200.0;  // the real geoid: -107..+86 m
+inline constexpr double kMaxAbsEnuM = 1e6;
+
 template <typename T>
 struct ReadResult {
   T value;
@@ -59,7 +82,11 @@ struct ReadResult {
 // deptrack's own 2-D track CSV: header
 // "utc,frame,u_px,v_px,area_px[,bbox_x,bbox_y,bbox_w,bbox_h][,state]".
 // Other columns are ignored; rows with state "none" are kept as kNone.
+// The path version reads the file (size limit, directory/device refused) and
+// calls the text version; `source_name` names the input in every message.
 ReadResult<Track2d> ReadTrack2dCsv(const std::string& path, const std::string& camera);
+ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& source_name,
+                                    const std::string& camera);
 void WriteTrack2dCsv(const std::string& path, const Track2d& track);
 
 // The dissertation's Appendix C layout: one row per instant holding both
@@ -78,6 +105,9 @@ struct DissertationTracks {
 };
 ReadResult<DissertationTracks> ReadDissertationCsv(const std::string& path,
                                                    const DissertationLayout& layout = {});
+ReadResult<DissertationTracks> ParseDissertationCsv(const std::string& text,
+                                                    const std::string& source_name,
+                                                    const DissertationLayout& layout = {});
 
 // GPS truth CSV: header names say the unit and datum, e.g.
 //   utc,lat_deg,lon_deg,h_ellipsoid_m        (or h_ellipsoid_ft)
@@ -85,6 +115,8 @@ ReadResult<DissertationTracks> ReadDissertationCsv(const std::string& path,
 //   utc,x_ecef_m,y_ecef_m,z_ecef_m
 ReadResult<TruthTrack> ReadTruthCsv(const std::string& path,
                                     std::optional<double> geoid_separation_m);
+ReadResult<TruthTrack> ParseTruthCsv(const std::string& text, const std::string& source_name,
+                                     std::optional<double> geoid_separation_m);
 void WriteTruthCsv(const std::string& path, const TruthTrack& truth);
 
 // Truth position (ENU, metres) at time t by linear interpolation in ECEF

@@ -162,6 +162,8 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
 // naming the file (and line and column) when it is missing, not TOML, has
 // no [tracker] table or a bad key.
 TrackerOptions LoadTrackerOptions(const std::string& path);
+// The same from the file's text; `source_name` names it in messages.
+TrackerOptions TrackerOptionsFromText(const std::string& text, const std::string& source_name);
 
 // Counters since construction. Thread-compatible value.
 struct TrackerStats {

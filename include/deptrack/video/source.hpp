@@ -47,8 +47,9 @@ struct VideoFileOptions {
 // A recorded video file (anything FFmpeg decodes: MJPEG AVI, H.264 MP4, ...)
 // with its per-frame UTC stamps from the sidecar. Throws InputError naming
 // the file when the video is missing, cannot be decoded or has no frames,
-// when the sidecar is missing or malformed, or when it has fewer stamps
-// than the video has frames.
+// when the sidecar is missing or malformed, or when its number of stamps
+// differs from the number of frames the container reports (more or fewer;
+// the message names both files and both counts).
 std::unique_ptr<FrameSource> OpenVideoFile(const std::string& path,
                                            const VideoFileOptions& options = {});
 

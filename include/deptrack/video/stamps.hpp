@@ -46,8 +46,22 @@ std::string StampsPathFor(const std::string& video_path);  // video_path + ".sta
 // increase (naming the line); rows that cannot be parsed are returned in
 // `rejected`, each named file:line. `base_out`, when given, receives the
 // time base of the stamps.
+//
+// Checks: frame an integer in [0, io::kMaxFrameIndex]; stamps in core/time's
+// range; truth pixels within io::kMaxAbsPixel, area in [0, io::kMaxAreaPx];
+// more than kMaxStampGap between consecutive rows (a clock jump, a 24 h
+// wrap) refuses the sidecar naming the line. The count of stamps against
+// the video's frames is checked where the video is opened (OpenVideoFile).
 io::ReadResult<std::vector<FrameStamp>> ReadFrameStamps(const std::string& path,
                                                         TimeBase* base_out = nullptr);
+// The same from text (UTF-8 byte-order mark skipped); `source_name` names
+// the input in messages.
+io::ReadResult<std::vector<FrameStamp>> ParseFrameStamps(const std::string& text,
+                                                         const std::string& source_name,
+                                                         TimeBase* base_out = nullptr);
+
+// The largest step between consecutive stamps a sidecar may hold.
+inline constexpr TimeNs kMaxStampGap = 60 * kNsPerSecond;
 
 // Writes the sidecar; the truth columns are written when any stamp has truth.
 void WriteFrameStamps(const std::string& path, const std::vector<FrameStamp>& stamps,
