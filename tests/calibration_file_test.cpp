@@ -131,11 +131,15 @@ TEST(CalibrationFileTest, AwkwardDoublesRoundTrip) {
                             -std::numeric_limits<double>::min(),
                             std::nextafter(1.0, 2.0)};
   for (const double v : awkward) {
-    cal.pinhole->k1 = v;
-    cal.fit.clock_offset_s = v;
+    cal.pinhole->k1 = v;  // any finite number
+    // The clock offset has a valid range (±1 day): the awkward values in it.
+    const bool offset_valid = std::abs(v) <= 86400.0;
+    if (offset_valid) cal.fit.clock_offset_s = v;
     const CameraCalibration back = CalibrationFromToml(CalibrationToToml(cal), kSource);
     EXPECT_SAME_BITS(back.pinhole->k1, v);
-    EXPECT_SAME_BITS(back.fit.clock_offset_s, v);
+    if (offset_valid) {
+      EXPECT_SAME_BITS(back.fit.clock_offset_s, v);
+    }
   }
 }
 
@@ -269,6 +273,22 @@ std::vector<Malformed> MalformedCases() {
       {"latitude out of range", ReplaceLine(v, "origin_lat_deg", "origin_lat_deg = 91.0"),
        "frame.origin_lat_deg"},
       {"zero height", ReplaceLine(v, "image_height", "image_height = 0"), "camera.image_height"},
+      // Valid ranges (README "Valid ranges").
+      {"huge image", ReplaceLine(v, "image_width", "image_width = 100000"), "camera.image_width"},
+      {"tiny image", ReplaceLine(v, "image_height", "image_height = 8"), "camera.image_height"},
+      {"origin height 1e300",
+       ReplaceLine(v, "origin_h_ellipsoid_m", "origin_h_ellipsoid_m = 1e300"),
+       "frame.origin_h_ellipsoid_m"},
+      {"camera 1000 km away", ReplaceLine(v, "north_m", "north_m = 1e6"), "pinhole.north_m"},
+      {"pitch beyond vertical", ReplaceLine(v, "pitch_deg", "pitch_deg = 95.0"),
+       "pinhole.pitch_deg"},
+      {"absurd focal", ReplaceLine(v, "focal_px =", "focal_px = 1e9"), "pinhole.focal_px"},
+      {"principal point outside", ReplaceLine(v, "cx_px", "cx_px = 640.0"), "pinhole.cx_px"},
+      {"principal point above", ReplaceLine(v, "cy_px", "cy_px = -3.0"), "pinhole.cy_px"},
+      {"clock offset 1e18 s", ReplaceLine(v, "clock_offset_s", "clock_offset_s = 1e18"),
+       "fit.clock_offset_s"},
+      {"clock offset nan", ReplaceLine(v, "clock_offset_s", "clock_offset_s = nan"),
+       "fit.clock_offset_s"},
       {"negative count", ReplaceLine(v, "n_points", "n_points = -1"), "fit.n_points"},
       {"negative sigma", ReplaceLine(v, "east_m = 0", "east_m = -0.5"), "sigma.east_m"},
       {"bad date", ReplaceLine(v, "created_utc", "created_utc = \"yesterday\""),

@@ -146,5 +146,59 @@ TEST(Plan, SigmaGrowsWithRange) {
   EXPECT_NE(PlanCsv(p).find("range_m,along_m,cross_m,height_m,seen_by"), std::string::npos);
 }
 
+// --- Valid ranges (README "Valid ranges") -------------------------------------
+
+TEST(PlanRanges, EveryHeightAndOffsetIsFiniteAndInRangeNamingTheElement) {
+  struct Case {
+    const char* what;
+    void (*set)(PlanOptions&);
+    const char* must_name;
+  };
+  const Case cases[] = {
+      {"nan height",
+       [](PlanOptions& o) {
+         o.heights_m = {0, std::nan("")};
+       },
+       "heights_m element 2"},
+      {"1e300 height", [](PlanOptions& o) { o.heights_m = {1e300}; }, "heights_m element 1"},
+      {"height below the runway", [](PlanOptions& o) { o.heights_m = {-500}; }, "heights_m"},
+      {"65 heights", [](PlanOptions& o) { o.heights_m.assign(65, 10.0); }, "at most 64"},
+      {"inf offset",
+       [](PlanOptions& o) {
+         o.cross_m = {0, INFINITY};
+       },
+       "cross_m element 2"},
+      {"range max 1e300", [](PlanOptions& o) { o.range_max_m = 1e300; }, "range_max_m"},
+      {"range step nan", [](PlanOptions& o) { o.range_step_m = std::nan(""); }, "range_step_m"},
+      {"range step 1 mm", [](PlanOptions& o) { o.range_step_m = 0.001; }, "range_step_m"},
+      {"overlap step 0", [](PlanOptions& o) { o.overlap_step_m = 0; }, "overlap_step_m"},
+      // 50 km at 1 m × 64 × 64 would be 2e8 Cramér-Rao bounds.
+      {"a grid of 2e8 cells",
+       [](PlanOptions& o) {
+         o.range_max_m = 50000;
+         o.range_step_m = 1;
+         o.heights_m.assign(64, 10.0);
+         o.cross_m.assign(64, 0.0);
+       },
+       "cells"},
+      {"focal 1e9 mm", [](PlanOptions& o) { o.overrides.focal_mm = 1e9; }, "focal_mm"},
+      {"focal nan", [](PlanOptions& o) { o.overrides.focal_mm = std::nan(""); }, "focal_mm"},
+      {"toe-in nan", [](PlanOptions& o) { o.overrides.toe_in_deg = std::nan(""); }, "toe_in_deg"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    PlanOptions o;
+    c.set(o);
+    EXPECT_NE(o.Validate().find(c.must_name), std::string::npos) << o.Validate();
+    try {
+      MakePlan(Kokc(), o);
+      ADD_FAILURE() << "planned";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(c.must_name), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(PlanOptions{}.Validate(), "");
+}
+
 }  // namespace
 }  // namespace deptrack::plan

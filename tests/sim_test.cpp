@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/sim/flight.hpp"
@@ -298,6 +299,124 @@ TEST_F(DepartureVariants, VideosSidecarsAndTheVideoRateTruth) {
     EXPECT_LT((frame.EnuFromLla(s.lla) - p).norm(), 1e-3);
   }
   EXPECT_NE(testing::ReadFile(out.truth_path).find("utc,lat_deg,lon_deg,h_ellipsoid_m,e_m,n_m,u_m"),
+            std::string::npos);
+}
+
+// --- Valid ranges (README "Valid ranges") -------------------------------------
+
+// The ConfigError message of f(), or "no error".
+template <typename F>
+std::string ConfigErrorOf(F&& f) {
+  try {
+    f();
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST_F(DepartureVariants, AbsurdScenarioOptionsAreRefusedBeforeAnythingIsSimulated) {
+  struct Case {
+    const char* what;
+    void (*set)(sim::ScenarioOptions&);
+    const char* must_name;
+  };
+  const Case cases[] = {
+      // 1e6 Hz ran for hours (and above ~1e9 Hz the frame step rounds to 0 ns).
+      {"frame rate 1e6", [](sim::ScenarioOptions& o) { o.frame_rate_hz = 1e6; }, "frame_rate_hz"},
+      {"frame rate 1e12", [](sim::ScenarioOptions& o) { o.frame_rate_hz = 1e12; }, "frame_rate_hz"},
+      {"frame rate nan", [](sim::ScenarioOptions& o) { o.frame_rate_hz = std::nan(""); },
+       "frame_rate_hz"},
+      {"frame rate 0.01", [](sim::ScenarioOptions& o) { o.frame_rate_hz = 0.01; }, "frame_rate_hz"},
+      {"GPS rate inf", [](sim::ScenarioOptions& o) { o.truth_rate_hz = INFINITY; },
+       "truth_rate_hz"},
+      {"clock offset 1e18", [](sim::ScenarioOptions& o) { o.clock_offset_s = 1e18; },
+       "clock_offset_s"},
+      {"clock offset nan", [](sim::ScenarioOptions& o) { o.clock_offset_s = std::nan(""); },
+       "clock_offset_s"},
+      {"seed 2^64 - 1 (a wrapped -1)", [](sim::ScenarioOptions& o) { o.seed = ~0ULL; }, "seed"},
+      {"pixel sigma inf", [](sim::ScenarioOptions& o) { o.pixel_sigma_px = INFINITY; },
+       "pixel_sigma_px"},
+      {"outliers 0.5", [](sim::ScenarioOptions& o) { o.outlier_fraction = 0.5; },
+       "outlier_fraction"},
+      {"yaw error nan", [](sim::ScenarioOptions& o) { o.yaw_error_deg = std::nan(""); },
+       "yaw_error_deg"},
+      {"span 1e300", [](sim::ScenarioOptions& o) { o.span_m = 1e300; }, "span_m"},
+      {"t0 before 1970", [](sim::ScenarioOptions& o) { o.t0 = -1; }, "t0"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    sim::ScenarioOptions o;
+    c.set(o);
+    EXPECT_NE(o.Validate().find(c.must_name), std::string::npos) << o.Validate();
+    const std::string msg = ConfigErrorOf([&] { sim::MakeScenario(site_, o); });
+    EXPECT_NE(msg.find(c.must_name), std::string::npos) << msg;
+  }
+  // The edges are valid.
+  sim::ScenarioOptions edge;
+  edge.frame_rate_hz = sim::kMaxRateHz;
+  edge.seed = sim::kMaxSeed;
+  edge.clock_offset_s = -sim::kMaxClockOffsetS;
+  EXPECT_EQ(edge.Validate(), "");
+}
+
+TEST_F(DepartureVariants, VideoOptionsAreBoundedBeforeAnyFileIsWritten) {
+  testing::TempDir dir;
+  const sim::ScenarioOptions o;
+  const auto sc = sim::MakeScenario(site_, o);
+  for (const double seconds : {-1.0, std::nan(""), 1e300, sim::kMaxVideoSeconds + 1}) {
+    SCOPED_TRACE(seconds);
+    sim::DepartureVideoOptions v;
+    v.max_seconds = seconds;
+    const std::string msg =
+        ConfigErrorOf([&] { sim::WriteDepartureVideos(dir.path().string(), sc, site_, o, v); });
+    EXPECT_NE(msg.find("max_seconds"), std::string::npos) << msg;
+  }
+  // Options that MakeScenario would have refused are refused here too.
+  sim::ScenarioOptions fast = o;
+  fast.frame_rate_hz = 1e6;
+  const std::string msg =
+      ConfigErrorOf([&] { sim::WriteDepartureVideos(dir.path().string(), sc, site_, fast, {}); });
+  EXPECT_NE(msg.find("frame_rate_hz"), std::string::npos) << msg;
+  EXPECT_TRUE(std::filesystem::is_empty(dir.path()));
+}
+
+TEST(SimRanges, FlightObservationAndTruthOptionsAreChecked) {
+  const geo::LocalFrame frame({35.4, -97.6, 360});
+  const auto runway = SouthRunway(frame);
+  auto departure_error = [&](void (*set)(sim::DepartureOptions&)) {
+    sim::DepartureOptions d = Calm();
+    set(d);
+    return ConfigErrorOf([&] { sim::SimulateDeparture(runway, d); });
+  };
+  // A day-long or endless departure would integrate for ever at 5 ms steps.
+  EXPECT_NE(
+      departure_error([](sim::DepartureOptions& d) { d.duration_s = 1e300; }).find("duration_s"),
+      std::string::npos);
+  EXPECT_NE(departure_error([](sim::DepartureOptions& d) { d.rate_hz = 0; }).find("rate_hz"),
+            std::string::npos);
+  EXPECT_NE(departure_error([](sim::DepartureOptions& d) {
+              d.climb_gradient = std::nan("");
+            }).find("climb_gradient"),
+            std::string::npos);
+  const auto track = sim::SimulateDeparture(runway, Calm());
+  // A GPS rate whose step rounds to zero would never end.
+  EXPECT_NE(ConfigErrorOf([&] {
+              sim::ToTruthTrack(track, frame, 1e12, TimeBase::kUnixEpoch);
+            }).find("rate_hz"),
+            std::string::npos);
+  const camera::Pinhole cam(camera::PinholeParams{});
+  sim::ObservationOptions obs;
+  obs.rate_hz = 1e10;
+  EXPECT_NE(ConfigErrorOf([&] {
+              sim::ObserveTrack(cam, {640, 480}, track, obs, "master");
+            }).find("rate_hz"),
+            std::string::npos);
+  obs = {};
+  obs.clock_offset_s = 1e18;
+  EXPECT_NE(ConfigErrorOf([&] {
+              sim::ObserveTrack(cam, {640, 480}, track, obs, "master");
+            }).find("clock_offset_s"),
             std::string::npos);
 }
 

@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cmath>
 #include <string>
 
 #include "deptrack/core/error.hpp"
@@ -257,6 +259,125 @@ TEST(Site, OutOfRangeValuesAreNamed) {
   ExpectError(With("image_height = 480", "image_height = 0"), {"'a'", "image_"});
   ExpectError(With("departure_end = \"South end\"", "departure_end = \"North end\""),
               {"[runway]", "apart"});
+}
+
+// Expects the error to start with "kokc.toml:<line of needle>:<column>:" and
+// to name every one of `parts`.
+void ExpectErrorAt(const std::string& text, const std::string& needle,
+                   std::initializer_list<std::string> parts) {
+  const std::string msg = ErrorOf(text);
+  const std::string where = "kokc.toml:" + std::to_string(LineOf(text, needle)) + ":";
+  EXPECT_EQ(msg.rfind(where, 0), 0u) << "expected " << where << " in: " << msg;
+  // A column follows the line.
+  EXPECT_TRUE(msg.size() > where.size() &&
+              std::isdigit(static_cast<unsigned char>(msg[where.size()])))
+      << msg;
+  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << p << " not in: " << msg;
+}
+
+// --- Valid ranges (README "Valid ranges") ------------------------------------
+
+TEST(SiteRanges, AbsurdHeightIsRejectedAtItsLineInEitherUnit) {
+  // 1e300 ft would give an infinite baseline; it never gets that far.
+  std::string text = With("height = 1280\n", "height = 1e300\n");
+  ExpectErrorAt(text, "1e300", {"'Box B'", "key 'height'", "1e+300 ft", "-500", "10000 m"});
+  ExpectErrorAt(With("height = 365.5", "height = 10000.5"), "10000.5",
+                {"'Box A'", "key 'height'", "m"});
+  ExpectErrorAt(With("height = 365.5", "height = -600"), "-600", {"'Box A'", "key 'height'"});
+  // The range is in metres: 32800 ft (9997 m) is a survey point, 32900 ft is not.
+  EXPECT_EQ(ErrorOf(With("height = 1200.0", "height = 32800")), "no error");
+  ExpectErrorAt(With("height = 1200.0", "height = 32900"), "32900", {"'Mid'", "key 'height'"});
+}
+
+TEST(SiteRanges, NanAndInfinityLiteralsAreRejectedNamingTheKey) {
+  // TOML has nan and inf literals; no key of a site takes one.
+  ExpectErrorAt(With("lat_deg = 35.41", "lat_deg = nan"), "= nan",
+                {"'North end'", "key 'lat_deg'", "finite"});
+  ExpectErrorAt(With("height = 1263", "height = inf"), "= inf",
+                {"'South end'", "key 'height'", "finite"});
+  ExpectErrorAt(With("focal_length_mm = 43.66", "focal_length_mm = -inf"), "-inf",
+                {"[[camera]] #2 'b'", "key 'focal_length_mm'", "finite"});
+  ExpectErrorAt(With("geoid_separation_m = -27.5", "geoid_separation_m = +nan"), "+nan",
+                {"[site]", "geoid_separation_m", "finite"});
+  ExpectErrorAt(With("aim_v_px = 440.5", "aim_v_px = nan"), "= nan", {"'b'", "aim_v_px"});
+}
+
+TEST(SiteRanges, CoordinatesAndGeoidSeparation) {
+  ExpectErrorAt(With("lat_deg = 35.40\nlon_deg = -97.599", "lat_deg = 90.5\nlon_deg = -97.599"),
+                "90.5", {"'Box A'", "key 'lat_deg'", "[-90, 90]"});
+  ExpectErrorAt(With("lon_deg = -97.599", "lon_deg = -180.25"), "-180.25",
+                {"'Box A'", "key 'lon_deg'", "[-180, 180]"});
+  ExpectErrorAt(With("geoid_separation_m = -27.5", "geoid_separation_m = 150.5"), "150.5",
+                {"[site]", "geoid_separation_m", "120"});
+}
+
+TEST(SiteRanges, ImageSizeAndLens) {
+  ExpectErrorAt(With("image_width = 640", "image_width = 100000"), "100000",
+                {"[[camera]] 'a'", "key 'image_width'", "[16, 16384]"});
+  ExpectErrorAt(With("image_height = 480", "image_height = 8"), "image_height = 8\n",
+                {"'a'", "key 'image_height'", "[16, 16384]"});
+  // Beyond an int: refused by the reader, still at its line.
+  ExpectErrorAt(With("image_height = 480", "image_height = 100000000000"), "100000000000",
+                {"'a'", "'image_height'", "out of range"});
+  ExpectErrorAt(With("pixel_pitch_um = 5.0", "pixel_pitch_um = 0.01"), "0.01",
+                {"'a'", "key 'pixel_pitch_um'"});
+  ExpectErrorAt(With("focal_length_mm = 41.67", "focal_length_mm = 1e6"), "1e6",
+                {"'a'", "key 'focal_length_mm'", "[1, 2000] mm"});
+  ExpectErrorAt(With("pixel_noise_px = 0.25", "pixel_noise_px = 0"), "pixel_noise_px = 0",
+                {"'b'", "key 'pixel_noise_px'"});
+  ExpectErrorAt(With("mount_height_m = 1.5", "mount_height_m = 1e5"), "1e5",
+                {"'b'", "key 'mount_height_m'"});
+  // The aim pixel lies inside the image.
+  ExpectErrorAt(With("aim_u_px = 320", "aim_u_px = 640"), "aim_u_px = 640",
+                {"'b'", "key 'aim_u_px'", "[-0.5, 639.5]"});
+}
+
+TEST(SiteRanges, RunwayEndsMustBeAPlausibleRunwayApart) {
+  // A departure end at the antipode of the start (35.41 N 97.60 W).
+  std::string text = With("lat_deg = 35.38\nlon_deg = -97.60", "lat_deg = -35.41\nlon_deg = 82.40");
+  const std::string msg = ErrorOf(text);
+  const std::string where =
+      "kokc.toml:" + std::to_string(LineOf(text, "departure_end = \"South end\"")) + ":";
+  EXPECT_EQ(msg.rfind(where, 0), 0u) << msg;
+  EXPECT_NE(msg.find("[runway]"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("apart"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("6000 m"), std::string::npos) << msg;
+  // Too long (11 km) and the same point twice.
+  ExpectError(With("lat_deg = 35.38\nlon_deg = -97.60", "lat_deg = 35.31\nlon_deg = -97.60"),
+              {"[runway]", "apart"});
+  ExpectError(With("departure_end = \"South end\"", "departure_end = \"North end\""),
+              {"[runway]", "0.0 m apart"});
+  // Ends 3.3 km apart whose heights differ by 1 km: a unit or datum slip.
+  ExpectError(With("height = 1263\n", "height = 4600\n"), {"[runway]", "slope"});
+}
+
+TEST(SiteRanges, PointsLieNearTheOriginAndTheBaselineIsPlausible) {
+  // A camera box typed with the wrong longitude sign, 177 degrees away.
+  ExpectErrorAt(With("lon_deg = -97.599", "lon_deg = 97.599"), "lat_deg = 35.40\nlon_deg = 97.599",
+                {"[[point]] 'Box A'", "km from the origin 'Mid'"});
+  // Both cameras on one box at the same height: no baseline.
+  const std::string stacked = With("point = \"Box B\"", "point = \"Box A\"");
+  ExpectErrorAt(With("mount_height_m = 1.5", "mount_height_m = 0.0", stacked),
+                "point = \"Box A\"\naim_point = \"South end\"\nmount_height_m",
+                {"[[camera]] 'a' and 'b'", "baseline", "0.000 m"});
+  // One above the other, 1.5 m apart, is a (short) baseline.
+  EXPECT_EQ(ErrorOf(stacked), "no error");
+}
+
+TEST(SiteRanges, ValidateAppliesTheSameRangesToASiteBuiltInMemory) {
+  Site s = SiteFromToml(kBase, "test.toml");
+  s.points[1].height.value = 1e300;
+  EXPECT_NE(s.Validate().find("'height'"), std::string::npos) << s.Validate();
+  s = SiteFromToml(kBase, "test.toml");
+  s.cameras[0].image_width = 100000;
+  EXPECT_NE(s.Validate().find("image_width"), std::string::npos) << s.Validate();
+  s = SiteFromToml(kBase, "test.toml");
+  s.geoid_separation_m = std::nan("");
+  EXPECT_NE(s.Validate().find("geoid_separation_m"), std::string::npos) << s.Validate();
+  s = SiteFromToml(kBase, "test.toml");
+  s.points[4].lla = {-35.41, 82.40, 0.0};  // the DER at the start's antipode
+  EXPECT_NE(s.Validate().find("apart"), std::string::npos) << s.Validate();
+  EXPECT_THROW(ComputeInstallationGeometry(s), ConfigError);
 }
 
 TEST(Site, SyntaxErrorsGiveFileAndLine) {

@@ -11,24 +11,25 @@
 //
 //   [camera]
 //   name = "master"               # non-empty
-//   image_width = 640             # pixels, integer > 0
-//   image_height = 480            # pixels, integer > 0
+//   image_width = 640             # pixels, integer 16 ... 16384
+//   image_height = 480            # pixels, integer 16 ... 16384
 //   preferred_model = "pinhole"   # "pinhole" or "dlt": the model triangulation uses
 //
 //   [frame]                       # origin of the local ENU frame both models live in
 //   origin_lat_deg = 35.40272     # WGS-84 degrees, [-90, 90]
 //   origin_lon_deg = -97.60571    # WGS-84 degrees, [-180, 180]
-//   origin_h_ellipsoid_m = 363.9  # metres above the WGS-84 ellipsoid (not MSL)
+//   origin_h_ellipsoid_m = 363.9  # metres above the WGS-84 ellipsoid (not MSL), -650 ... 10150
 //
 //   [pinhole]                     # physical model (camera.hpp has the equations)
-//   east_m = 74.06                # camera centre, ENU metres
+//   east_m = 74.06                # camera centre, ENU metres, each within ±50 km
 //   north_m = 1.17
 //   up_m = -0.57
-//   yaw_deg = 183.2               # optical axis azimuth, clockwise from true north
-//   pitch_deg = 0.3               # optical axis elevation above the horizontal
-//   roll_deg = 0.0                # about the optical axis, clockwise seen from behind
-//   focal_px = 8330.0             # > 0
-//   cx_px = 319.5                 # principal point; (0,0) is the top-left pixel's centre
+//   yaw_deg = 183.2               # optical axis azimuth, clockwise from true north, ±360
+//   pitch_deg = 0.3               # optical axis elevation above the horizontal, ±90
+//   roll_deg = 0.0                # about the optical axis, clockwise seen from behind, ±360
+//   focal_px = 8330.0             # 10 ... 4e6
+//   cx_px = 319.5                 # principal point, inside the image [-0.5, width - 0.5];
+//                                 # (0,0) is the top-left pixel's centre
 //   cy_px = 239.5
 //   k1 = 0.0                      # radial distortion on normalised coordinates
 //   k2 = 0.0
@@ -49,8 +50,8 @@
 //   rms_px = 0.41                 # reprojection residual over inliers, >= 0
 //   median_px = 0.33
 //   max_px = 1.52
-//   clock_offset_s = 0.034        # video stamp + offset = GPS time
-//   clock_offset_sigma_s = 0.002  # 0 when the offset was not estimated
+//   clock_offset_s = 0.034        # video stamp + offset = GPS time, within ±86400 s
+//   clock_offset_sigma_s = 0.002  # 0 when the offset was not estimated, 0 ... 86400
 //   diagnosis = "well conditioned: 3 flights, turns span 12 deg"
 //
 //   [provenance]
@@ -72,9 +73,11 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 #include "core/toml_names.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 #include "deptrack/core/time.hpp"
 
 namespace deptrack::camera {
@@ -93,6 +96,22 @@ bool IsSigmaName(std::string_view name) {
 
 std::string ModelName(ModelKind k) { return k == ModelKind::kPinhole ? "pinhole" : "dlt"; }
 
+// Valid ranges (README "Valid ranges"): the site file's image sizes, a
+// frame origin at a survey point's height (-500 m ... 10 km, either datum,
+// with |N| <= 120 m), a camera within 50 km of its origin, a focal length
+// that 1 mm ... 2 m lenses on 0.5 ... 100 um pixels give, the principal
+// point inside the image, clock offsets within a day.
+constexpr int kImageMinPx = 16;
+constexpr int kImageMaxPx = 16384;
+constexpr double kOriginHeightMinM = -650.0;
+constexpr double kOriginHeightMaxM = 10150.0;
+constexpr double kMaxPositionM = 50000.0;
+constexpr double kFocalMinPx = 10.0;
+constexpr double kFocalMaxPx = 4e6;
+constexpr double kMaxYawRollDeg = 360.0;
+constexpr double kMaxPitchDeg = 90.0;
+constexpr double kMaxClockOffsetS = 86400.0;
+
 // A problem with one key of a calibration, before it is tied to a file.
 struct Problem {
   std::string key;  // dotted: "pinhole.focal_px"
@@ -104,8 +123,13 @@ struct Problem {
 std::optional<Problem> Check(const CameraCalibration& cal) {
   auto finite = [](double v) { return std::isfinite(v); };
   if (cal.name.empty()) return Problem{"camera.name", "must not be empty"};
-  if (cal.image.width <= 0) return Problem{"camera.image_width", "must be > 0"};
-  if (cal.image.height <= 0) return Problem{"camera.image_height", "must be > 0"};
+  for (const auto& [key, v] : {std::pair<const char*, int>{"camera.image_width", cal.image.width},
+                               {"camera.image_height", cal.image.height}}) {
+    if (v < kImageMinPx || v > kImageMaxPx) {
+      return Problem{key,
+                     fmt::format("= {} must be in [{}, {}] pixels", v, kImageMinPx, kImageMaxPx)};
+    }
+  }
   const geo::Lla& o = cal.frame_origin;
   if (!finite(o.lat_deg) || std::abs(o.lat_deg) > 90.0) {
     return Problem{"frame.origin_lat_deg", "must be a latitude in [-90, 90] degrees"};
@@ -113,7 +137,11 @@ std::optional<Problem> Check(const CameraCalibration& cal) {
   if (!finite(o.lon_deg) || std::abs(o.lon_deg) > 180.0) {
     return Problem{"frame.origin_lon_deg", "must be a longitude in [-180, 180] degrees"};
   }
-  if (!finite(o.h_ellipsoid_m)) return Problem{"frame.origin_h_ellipsoid_m", "must be finite"};
+  if (!(o.h_ellipsoid_m >= kOriginHeightMinM && o.h_ellipsoid_m <= kOriginHeightMaxM)) {
+    return Problem{"frame.origin_h_ellipsoid_m",
+                   fmt::format("= {} must be in [{}, {}] metres above the ellipsoid",
+                               o.h_ellipsoid_m, kOriginHeightMinM, kOriginHeightMaxM)};
+  }
   if (cal.pinhole) {
     const PinholeParams& p = *cal.pinhole;
     const std::array<double, 11> v = {p.position_enu_m.x(),
@@ -131,7 +159,41 @@ std::optional<Problem> Check(const CameraCalibration& cal) {
       if (!finite(v[i]))
         return Problem{"pinhole." + std::string(kPinholeKeys[i]), "must be finite"};
     }
-    if (!(p.focal_px > 0.0)) return Problem{"pinhole.focal_px", "must be > 0"};
+    for (int i = 0; i < 3; ++i) {
+      if (!(std::abs(v[static_cast<size_t>(i)]) <= kMaxPositionM)) {
+        return Problem{"pinhole." + std::string(kPinholeKeys[static_cast<size_t>(i)]),
+                       fmt::format("= {} must be within ±{} m of the frame origin",
+                                   v[static_cast<size_t>(i)], kMaxPositionM)};
+      }
+    }
+    if (!(std::abs(p.attitude.yaw_deg) <= kMaxYawRollDeg)) {
+      return Problem{"pinhole.yaw_deg",
+                     fmt::format("= {} must be in [-360, 360] degrees", p.attitude.yaw_deg)};
+    }
+    if (!(std::abs(p.attitude.pitch_deg) <= kMaxPitchDeg)) {
+      return Problem{"pinhole.pitch_deg",
+                     fmt::format("= {} must be in [-90, 90] degrees", p.attitude.pitch_deg)};
+    }
+    if (!(std::abs(p.attitude.roll_deg) <= kMaxYawRollDeg)) {
+      return Problem{"pinhole.roll_deg",
+                     fmt::format("= {} must be in [-360, 360] degrees", p.attitude.roll_deg)};
+    }
+    if (!(p.focal_px >= kFocalMinPx && p.focal_px <= kFocalMaxPx)) {
+      return Problem{"pinhole.focal_px", fmt::format("= {} must be in [{}, {}] pixels", p.focal_px,
+                                                     kFocalMinPx, kFocalMaxPx)};
+    }
+    // The principal point lies inside the image (pixel centres 0 ... W-1,
+    // so the image spans -0.5 ... W-0.5).
+    if (!(p.principal_point_px.x() >= -0.5 && p.principal_point_px.x() <= cal.image.width - 0.5)) {
+      return Problem{"pinhole.cx_px",
+                     fmt::format("= {} must lie inside the image, [-0.5, {}] pixels",
+                                 p.principal_point_px.x(), cal.image.width - 0.5)};
+    }
+    if (!(p.principal_point_px.y() >= -0.5 && p.principal_point_px.y() <= cal.image.height - 0.5)) {
+      return Problem{"pinhole.cy_px",
+                     fmt::format("= {} must lie inside the image, [-0.5, {}] pixels",
+                                 p.principal_point_px.y(), cal.image.height - 0.5)};
+    }
   }
   if (cal.dlt) {
     const Eigen::Matrix<double, 3, 4>& m = *cal.dlt;
@@ -178,7 +240,15 @@ std::optional<Problem> Check(const CameraCalibration& cal) {
   for (const auto& [key, value] : nonneg) {
     if (!finite(value) || value < 0.0) return Problem{key, "must be a finite number >= 0"};
   }
-  if (!finite(f.clock_offset_s)) return Problem{"fit.clock_offset_s", "must be finite"};
+  if (!(std::abs(f.clock_offset_s) <= kMaxClockOffsetS)) {
+    return Problem{"fit.clock_offset_s", fmt::format("= {} must be within ±{} s (a day)",
+                                                     f.clock_offset_s, kMaxClockOffsetS)};
+  }
+  if (!(f.clock_offset_sigma_s <= kMaxClockOffsetS)) {
+    return Problem{
+        "fit.clock_offset_sigma_s",
+        fmt::format("= {} must be at most {} s", f.clock_offset_sigma_s, kMaxClockOffsetS)};
+  }
   const auto created = ParseUtc(cal.provenance.created_utc);
   if (!created || created->base != TimeBase::kUnixEpoch) {
     return Problem{"provenance.created_utc",
@@ -191,9 +261,10 @@ std::optional<Problem> Check(const CameraCalibration& cal) {
 
 // ------------------------------------------------------------- reading
 
-// "file:line" when the node knows its line.
+// "file:line:column" when the node knows its place.
 std::string Where(const std::string& file, const toml::source_region& src) {
-  return src.begin.line > 0 ? fmt::format("{}:{}", file, src.begin.line) : file;
+  return src.begin.line > 0 ? fmt::format("{}:{}:{}", file, src.begin.line, src.begin.column)
+                            : file;
 }
 
 // Reads the keys of one table of the file; every failure names file, line
@@ -272,7 +343,8 @@ class TableReader {
   double NumberNode(std::string_view key, const toml::node& n) const {
     if (!n.is_number()) WrongType(key, n, "a number");
     const double v = n.value<double>().value();
-    if (!std::isfinite(v)) Fail(n.source(), Dotted(key), "must be a finite number");
+    if (!std::isfinite(v))
+      Fail(n.source(), Dotted(key), fmt::format("must be a finite number, not {}", v));
     return v;
   }
   [[noreturn]] void WrongType(std::string_view key, const toml::node& n,
@@ -542,12 +614,8 @@ std::string CalibrationToToml(const CameraCalibration& cal) {
 }
 
 CameraCalibration LoadCalibration(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(fmt::format("{}: cannot open calibration file", path));
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw InputError(fmt::format("{}: cannot read calibration file", path));
-  return CalibrationFromToml(text.str(), path);
+  return CalibrationFromToml(files::ReadTextFile(path, "calibration file", files::kMaxConfigBytes),
+                             path);
 }
 
 void SaveCalibration(const std::string& path, const CameraCalibration& cal) {
@@ -557,20 +625,7 @@ void SaveCalibration(const std::string& path, const CameraCalibration& cal) {
   } catch (const InputError& e) {
     throw InputError(fmt::format("{}: {}", path, e.what()));
   }
-  // Write beside the target and rename, so a reader never sees half a file.
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.flush();
-    if (!out) throw InputError(fmt::format("{}: cannot write calibration file", tmp));
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw InputError(fmt::format("{}: cannot write calibration file ({})", path, ec.message()));
-  }
+  files::WriteFileAtomically(path, text);
 }
 
 }  // namespace deptrack::camera

@@ -133,12 +133,62 @@ std::string Intervals(const Overlap& o) {
 }  // namespace
 
 std::string PlanOptions::Validate() const {
-  if (!(range_step_m > 0)) return "range_step_m must be positive";
-  if (!(overlap_step_m > 0)) return "overlap_step_m must be positive";
+  // Valid ranges (README "Valid ranges"); NaN fails every comparison.
+  auto in = [](double v, double lo, double hi) { return v >= lo && v <= hi; };
+  if (!in(range_min_m, kMinRangeM, kMaxRangeM) || !in(range_max_m, kMinRangeM, kMaxRangeM)) {
+    return fmt::format("range_min_m = {} and range_max_m = {} must be in [{}, {}] m", range_min_m,
+                       range_max_m, kMinRangeM, kMaxRangeM);
+  }
   if (!(range_max_m >= range_min_m)) return "range_max_m must not be below range_min_m";
+  if (!in(range_step_m, kMinRangeStepM, kMaxRangeStepM)) {
+    return fmt::format("range_step_m = {} must be in [{}, {}] m", range_step_m, kMinRangeStepM,
+                       kMaxRangeStepM);
+  }
+  if (!in(overlap_step_m, 0.1, 1000)) {
+    return fmt::format("overlap_step_m = {} must be in [0.1, 1000] m", overlap_step_m);
+  }
   if (heights_m.empty()) return "heights_m must not be empty";
+  if (heights_m.size() > kMaxListSize) {
+    return fmt::format("heights_m: at most {} heights, not {}", kMaxListSize, heights_m.size());
+  }
+  for (size_t i = 0; i < heights_m.size(); ++i) {
+    if (!in(heights_m[i], kMinHeightM, kMaxHeightM)) {
+      return fmt::format("heights_m element {} = {} must be in [{}, {}] m above the runway", i + 1,
+                         heights_m[i], kMinHeightM, kMaxHeightM);
+    }
+  }
   if (cross_m.empty()) return "cross_m must not be empty";
-  if (overrides.focal_mm && !(*overrides.focal_mm > 0)) return "focal_mm must be positive";
+  if (cross_m.size() > kMaxListSize) {
+    return fmt::format("cross_m: at most {} offsets, not {}", kMaxListSize, cross_m.size());
+  }
+  for (size_t i = 0; i < cross_m.size(); ++i) {
+    if (!in(cross_m[i], -kMaxCrossM, kMaxCrossM)) {
+      return fmt::format("cross_m element {} = {} must be within ±{} m of the centreline", i + 1,
+                         cross_m[i], kMaxCrossM);
+    }
+  }
+  // The work is bounded: grid cells (a Cramér-Rao bound each) and overlap
+  // samples (a projection per camera each).
+  const double n_ranges = std::floor((range_max_m - range_min_m) / range_step_m) + 1;
+  const double n_lines = static_cast<double>(heights_m.size() * cross_m.size());
+  if (n_ranges * n_lines > kMaxCells) {
+    return fmt::format(
+        "the grid would have {:.0f} cells (ranges × heights_m × cross_m); at most "
+        "{:.0f}: use a coarser range_step_m or fewer heights or offsets",
+        n_ranges * n_lines, kMaxCells);
+  }
+  const double n_samples = std::floor((range_max_m - range_min_m) / overlap_step_m) + 1;
+  if (n_samples * (n_lines + 1) > kMaxOverlapSamples) {
+    return fmt::format(
+        "the overlap search would take {:.0f} samples; at most {:.0f}: use a "
+        "coarser overlap_step_m",
+        n_samples * (n_lines + 1), kMaxOverlapSamples);
+  }
+  if (overrides.focal_mm &&
+      !in(*overrides.focal_mm, site::limits::kFocalLengthMinMm, site::limits::kFocalLengthMaxMm)) {
+    return fmt::format("focal_mm = {} must be in [{}, {}] mm", *overrides.focal_mm,
+                       site::limits::kFocalLengthMinMm, site::limits::kFocalLengthMaxMm);
+  }
   if (overrides.toe_in_deg && !(*overrides.toe_in_deg > 0 && *overrides.toe_in_deg < 90)) {
     return "toe_in_deg must be in (0, 90) degrees";
   }

@@ -1,9 +1,14 @@
 #include "deptrack/sim/flight.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <string_view>
+
+#include "deptrack/core/error.hpp"
 
 namespace deptrack::sim {
 namespace {
@@ -29,9 +34,53 @@ struct Perturbation {
   }
 };
 
+constexpr double kMinRateHz = 0.1;
+constexpr double kMaxRateHz = 1000.0;
+
+bool In(double v, double lo, double hi) { return v >= lo && v <= hi; }  // false for NaN
+
+std::string RateProblem(std::string_view field, double rate_hz) {
+  if (In(rate_hz, kMinRateHz, kMaxRateHz)) return "";
+  return fmt::format("{} = {} must be in [{}, {}] Hz", field, rate_hz, kMinRateHz, kMaxRateHz);
+}
+
 }  // namespace
 
+std::string DepartureOptions::Validate() const {
+  if (auto m = RateProblem("rate_hz", rate_hz); !m.empty()) return m;
+  if (!(duration_s > 0 && duration_s <= 3600)) return "duration_s must be in (0, 3600] s";
+  if (!In(start_along_m, -10000, 10000)) return "start_along_m must be within ±10000 m";
+  if (!(roll_accel_mps2 > 0 && roll_accel_mps2 <= 20)) return "roll_accel_mps2 must be in (0, 20]";
+  if (!(rotate_speed_mps > 0 && rotate_speed_mps <= 200))
+    return "rotate_speed_mps must be in (0, 200] m/s";
+  if (!(climb_speed_mps > 0 && climb_speed_mps <= 400))
+    return "climb_speed_mps must be in (0, 400] m/s";
+  if (!In(climb_gradient, 0, 1)) return "climb_gradient must be in [0, 1]";
+  if (!(flare_time_s > 0 && flare_time_s <= 60)) return "flare_time_s must be in (0, 60] s";
+  if (!std::isfinite(turn_height_m)) return "turn_height_m must be finite";
+  if (!In(turn_deg, -360, 360)) return "turn_deg must be in [-360, 360] degrees";
+  if (!(turn_rate_deg_s > 0 && turn_rate_deg_s <= 30))
+    return "turn_rate_deg_s must be in (0, 30] deg/s";
+  if (!In(lateral_offset_m, -10000, 10000)) return "lateral_offset_m must be within ±10000 m";
+  if (!In(jitter_accel_mps2, 0, 10)) return "jitter_accel_mps2 must be in [0, 10] m/s²";
+  if (!(jitter_tau_s > 0 && jitter_tau_s <= 1000)) return "jitter_tau_s must be in (0, 1000] s";
+  return "";
+}
+
+std::string ObservationOptions::Validate() const {
+  if (auto m = RateProblem("rate_hz", rate_hz); !m.empty()) return m;
+  if (!In(ToSeconds(phase), -1, 1)) return "phase must be within ±1 s";
+  if (!In(pixel_sigma_px, 0, 100)) return "pixel_sigma_px must be in [0, 100] pixels";
+  if (!(span_m > 0 && span_m <= 100)) return "span_m must be in (0, 100] metres";
+  if (!In(min_area_px, 0, 1e9)) return "min_area_px must be in [0, 1e9] pixels";
+  if (!In(clock_offset_s, -86400, 86400)) return "clock_offset_s must be within ±86400 s (a day)";
+  if (!In(outlier_fraction, 0, 1)) return "outlier_fraction must be in [0, 1]";
+  if (!In(outlier_px, 0, 10000)) return "outlier_px must be in [0, 10000] pixels";
+  return "";
+}
+
 std::vector<StateEnu> SimulateDeparture(const geo::RunwayFrame& runway, const DepartureOptions& o) {
+  if (const auto m = o.Validate(); !m.empty()) throw ConfigError("departure: " + m);
   const Eigen::Vector3d along = runway.along_unit_enu();
   const Eigen::Vector3d right = runway.right_unit_enu();
   const Eigen::Vector3d up(0.0, 0.0, 1.0);
@@ -117,6 +166,7 @@ StateEnu InterpolateState(const std::vector<StateEnu>& track, TimeNs t) {
 
 io::TruthTrack ToTruthTrack(const std::vector<StateEnu>& track, const geo::LocalFrame& frame,
                             double rate_hz, TimeBase base) {
+  if (const auto m = RateProblem("GPS rate_hz", rate_hz); !m.empty()) throw ConfigError(m);
   io::TruthTrack truth;
   truth.base = base;
   if (track.empty()) return truth;
@@ -130,6 +180,7 @@ io::TruthTrack ToTruthTrack(const std::vector<StateEnu>& track, const geo::Local
 io::Track2d ObserveTrack(const camera::Camera& camera, const camera::ImageSize& image,
                          const std::vector<StateEnu>& track, const ObservationOptions& o,
                          const std::string& camera_name) {
+  if (const auto m = o.Validate(); !m.empty()) throw ConfigError("observation: " + m);
   io::Track2d out;
   out.camera = camera_name;
   if (track.empty()) return out;

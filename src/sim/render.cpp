@@ -240,13 +240,19 @@ std::string RenderOptions::Validate() const {
   if (!(noise_sigma_gray >= 0 && noise_sigma_gray < 100))
     return "noise_sigma_gray must be in [0, 100)";
   if (subsamples < 1 || subsamples > 64) return "subsamples must be in 1..64";
-  if (!(max_range_m > 0)) return "max_range_m must be > 0";
-  if (clouds && (!(cloud_count >= 0) || !(std::abs(cloud_drift_px_s) < 1000)))
-    return "cloud_count must be >= 0 and |cloud_drift_px_s| < 1000";
-  if (illumination_step && !(illumination_gain > 0 && illumination_gain < 10))
-    return "illumination_gain must be in (0, 10)";
+  if (!(max_range_m > 0 && max_range_m <= 1e6)) return "max_range_m must be in (0, 1e6] m";
+  if (!(std::abs(horizon_elevation_deg) <= 45))
+    return "horizon_elevation_deg must be within ±45 degrees";
+  if (clouds && (cloud_count < 0 || cloud_count > 1000 || !(std::abs(cloud_drift_px_s) < 1000) ||
+                 !(cloud_contrast_gray >= 0 && cloud_contrast_gray <= 255)))
+    return "cloud_count must be in 0..1000, |cloud_drift_px_s| < 1000 and cloud_contrast_gray in "
+           "[0, 255]";
+  if (illumination_step && (!(illumination_gain > 0 && illumination_gain < 10) ||
+                            !std::isfinite(illumination_step_time_s)))
+    return "illumination_gain must be in (0, 10) and illumination_step_time_s finite";
   if (bird_count < 0 || bird_count > 1000) return "bird_count must be in 0..1000";
-  if (bird_count > 0 && !(bird_speed_px_s > 0)) return "bird_speed_px_s must be > 0";
+  if (bird_count > 0 && !(bird_speed_px_s > 0 && bird_speed_px_s <= 1e5))
+    return "bird_speed_px_s must be in (0, 1e5]";
   if (!(shake_sigma_px >= 0 && shake_sigma_px < 50)) return "shake_sigma_px must be in [0, 50)";
   if (!occluder_px.empty() && occluder_px.size() < 3)
     return "occluder_px needs at least 3 vertices";

@@ -6,9 +6,12 @@
 #include <cmath>
 #include <filesystem>
 #include <opencv2/videoio.hpp>
+#include <optional>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 #include "deptrack/sim/render.hpp"
+#include "deptrack/video/mjpeg_writer.hpp"
 
 namespace deptrack::sim {
 namespace {
@@ -25,11 +28,15 @@ bool EndsWith(const std::string& s, const std::string& suffix) {
 std::string OpenWriter(cv::VideoWriter& writer, const std::string& path, const std::string& codec,
                        double fps, cv::Size size, int quality) {
   if (codec == "mjpg") {
-    const int fourcc = cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
-    if (writer.open(path, cv::CAP_OPENCV_MJPEG, fourcc, fps, size,
-                    {cv::VIDEOWRITER_PROP_QUALITY, quality}))
+    // Not through cv::VideoWriter: see video/mjpeg_writer.hpp.
+    try {
+      video::MjpegAviWriter probe(path, size, fps, quality);
+      probe.Write(cv::Mat(size, CV_8UC3, cv::Scalar(128, 128, 128)));
+      probe.Close();
       return "";
-    return "fourcc MJPG with OpenCV's built-in MJPEG/AVI writer";
+    } catch (const InputError& e) {
+      return std::string("libjpeg frames in libavformat's AVI muxer: ") + e.what();
+    }
   }
   const char* fourccs[] = {"avc1", "H264", "X264"};
   for (const char* f : fourccs) {
@@ -44,9 +51,16 @@ std::string OpenWriter(cv::VideoWriter& writer, const std::string& path, const s
 }  // namespace
 
 std::string VideoOptions::Validate() const {
-  if (!(frame_rate_hz > 0 && frame_rate_hz <= 1000)) return "frame_rate_hz must be in (0, 1000]";
-  if (!std::isfinite(duration_s)) return "duration_s must be finite";
-  if (!std::isfinite(clock_offset_s)) return "clock_offset_s must be finite";
+  // Valid ranges (README "Valid ranges"); NaN fails every comparison.
+  if (!(frame_rate_hz >= 0.1 && frame_rate_hz <= 1000))
+    return fmt::format("frame_rate_hz = {} must be in [0.1, 1000] Hz", frame_rate_hz);
+  if (!(duration_s <= kMaxVideoDurationS) || !std::isfinite(duration_s))
+    return fmt::format(
+        "duration_s = {} must be finite and at most {} s (<= 0: to the end of the "
+        "track)",
+        duration_s, kMaxVideoDurationS);
+  if (!(std::abs(clock_offset_s) <= 86400))
+    return fmt::format("clock_offset_s = {} must be within ±86400 s (a day)", clock_offset_s);
   if (codec != "mjpg" && codec != "h264")
     return fmt::format("codec '{}' is not mjpg or h264", codec);
   if (jpeg_quality < 1 || jpeg_quality > 100) return "jpeg_quality must be in 1..100";
@@ -82,11 +96,29 @@ RenderedVideo RenderVideo(const camera::Camera& camera, camera::ImageSize size,
     throw ConfigError(fmt::format("{}: codec {} writes {} files; name the video *{}", video_path,
                                   o.codec, o.codec == "mjpg" ? "AVI" : "MP4", ext));
   }
+  const TimeNs first = o.first_frame_t != 0 ? o.first_frame_t : states.front().t;
+  const TimeNs end = o.duration_s > 0 ? first + FromSeconds(o.duration_s) : states.back().t + 1;
+  // Bounded before anything is rendered: a track of days at 1000 Hz is
+  // refused rather than rendered for a week.
+  const double seconds = ToSeconds(std::min(end, states.back().t + 1) - first);
+  if (seconds * o.frame_rate_hz > kMaxVideoFrames) {
+    throw ConfigError(fmt::format(
+        "{}: {:.0f} s at {} Hz would be {:.0f} frames; at most {} are "
+        "rendered (shorten the track or duration_s)",
+        video_path, seconds, o.frame_rate_hz, seconds * o.frame_rate_hz, kMaxVideoFrames));
+  }
   const SceneRenderer renderer(camera, size, o.render);
+  // The encoder writes a temporary file beside the video, moved into place
+  // when complete, so an interrupted run never leaves a cut-off video.
+  files::AtomicFile video_file(video_path);
+  const cv::Size frame_size{size.width, size.height};
+  std::optional<video::MjpegAviWriter> mjpeg;
   cv::VideoWriter writer;
-  if (const auto tried = OpenWriter(writer, video_path, o.codec, o.frame_rate_hz,
-                                    {size.width, size.height}, o.jpeg_quality);
-      !tried.empty()) {
+  if (o.codec == "mjpg") {
+    mjpeg.emplace(video_file.temp_path(), frame_size, o.frame_rate_hz, o.jpeg_quality);
+  } else if (const auto tried = OpenWriter(writer, video_file.temp_path(), o.codec, o.frame_rate_hz,
+                                           frame_size, o.jpeg_quality);
+             !tried.empty()) {
     throw InputError(fmt::format("{}: cannot open a video writer for codec {} (tried {})",
                                  video_path, o.codec, tried));
   }
@@ -101,9 +133,7 @@ RenderedVideo RenderVideo(const camera::Camera& camera, camera::ImageSize size,
   RenderedVideo out;
   out.video_path = video_path;
   out.stamps_path = video::StampsPathFor(video_path);
-  const TimeNs first = o.first_frame_t != 0 ? o.first_frame_t : states.front().t;
   const TimeNs offset = FromSeconds(o.clock_offset_s);
-  const TimeNs end = o.duration_s > 0 ? first + FromSeconds(o.duration_s) : states.back().t + 1;
   std::mt19937_64 rng(o.seed);
   SceneState scene;
   scene.aircraft = aircraft;
@@ -123,7 +153,10 @@ RenderedVideo RenderVideo(const camera::Camera& camera, camera::ImageSize size,
     const auto start = std::chrono::steady_clock::now();
     RenderedFrame f = renderer.Render(scene, rng);
     render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    writer.write(f.image);
+    if (mjpeg)
+      mjpeg->Write(f.image);
+    else
+      writer.write(f.image);
     video::FrameStamp stamp;
     stamp.frame = k;
     stamp.utc = t - offset;
@@ -132,8 +165,12 @@ RenderedVideo RenderVideo(const camera::Camera& camera, camera::ImageSize size,
     out.frames.push_back(stamp);
     out.truth.push_back(f.truth);
   }
-  writer.release();
+  if (mjpeg)
+    mjpeg->Close();
+  else
+    writer.release();
   if (out.frames.empty()) throw ConfigError("video: no frame lies within the track");
+  video_file.Commit();
   video::WriteFrameStamps(out.stamps_path, out.frames, TimeBase::kUnixEpoch);
   const double n = static_cast<double>(out.frames.size());
   out.render_ms_per_frame = 1e3 * render_s / n;

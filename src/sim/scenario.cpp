@@ -8,6 +8,7 @@
 #include <random>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 #include "deptrack/plan/plan.hpp"
 
 namespace deptrack::sim {
@@ -79,15 +80,52 @@ const FlightShape& DepartureShape(const std::string& kind) {
 }  // namespace
 
 std::string ScenarioOptions::Validate() const {
-  if (!(pixel_sigma_px >= 0)) return "pixel_sigma_px must be >= 0";
-  if (!(frame_rate_hz > 0)) return "frame_rate_hz must be > 0";
-  if (!(truth_rate_hz > 0)) return "truth_rate_hz must be > 0";
+  // Valid ranges (README "Valid ranges"); NaN fails every one of them.
+  auto in = [](double v, double lo, double hi) { return v >= lo && v <= hi; };
+  if (seed > kMaxSeed) {
+    return fmt::format(
+        "seed = {} must be in [0, {}] (the per-flight seeds derived from it stay "
+        "distinct)",
+        seed, kMaxSeed);
+  }
+  if (!(t0 >= 0 && t0 <= kMaxStartNs)) return "t0 must be between 1970 and 2100";
+  if (!in(pixel_sigma_px, 0, 100)) return "pixel_sigma_px must be in [0, 100] pixels";
+  if (!in(frame_rate_hz, kMinRateHz, kMaxRateHz)) {
+    return fmt::format("frame_rate_hz = {} must be in [{}, {}] Hz", frame_rate_hz, kMinRateHz,
+                       kMaxRateHz);
+  }
+  if (!in(truth_rate_hz, kMinRateHz, kMaxRateHz)) {
+    return fmt::format("truth_rate_hz = {} must be in [{}, {}] Hz", truth_rate_hz, kMinRateHz,
+                       kMaxRateHz);
+  }
+  if (!in(clock_offset_s, -kMaxClockOffsetS, kMaxClockOffsetS)) {
+    return fmt::format("clock_offset_s = {} must be within ±{} s (a day)", clock_offset_s,
+                       kMaxClockOffsetS);
+  }
   if (!(outlier_fraction >= 0 && outlier_fraction < 0.5))
     return "outlier_fraction must be in [0, 0.5)";
-  if (!(span_m > 0) || !(jet_span_m > 0)) return "span_m and jet_span_m must be > 0";
+  if (!in(yaw_error_deg, 0, 10) || !in(pitch_error_deg, 0, 10) || !in(roll_error_deg, 0, 10))
+    return "yaw_error_deg, pitch_error_deg and roll_error_deg must be in [0, 10] degrees";
+  if (!in(focal_error_frac, 0, 0.5)) return "focal_error_frac must be in [0, 0.5]";
+  if (!in(principal_point_error_px, 0, 1000))
+    return "principal_point_error_px must be in [0, 1000] pixels";
+  if (!(span_m > 0 && span_m <= 100) || !(jet_span_m > 0 && jet_span_m <= 100))
+    return "span_m and jet_span_m must be in (0, 100] metres";
   const auto known = KnownDepartures();
   if (std::find(known.begin(), known.end(), departure) == known.end())
     return fmt::format("departure '{}' is not one of {}", departure, fmt::join(known, ", "));
+  return "";
+}
+
+std::string DepartureVideoOptions::Validate() const {
+  if (codec != "mjpg" && codec != "h264")
+    return fmt::format("codec '{}' is not mjpg or h264", codec);
+  if (jpeg_quality < 1 || jpeg_quality > 100) return "jpeg_quality must be in 1..100";
+  if (!(max_seconds >= 0 && max_seconds <= kMaxVideoSeconds)) {
+    return fmt::format("max_seconds = {} must be in [0, {}] s (0 = until max_range_m)", max_seconds,
+                       kMaxVideoSeconds);
+  }
+  if (!(max_range_m > 0 && max_range_m <= 50000)) return "max_range_m must be in (0, 50000] m";
   return "";
 }
 
@@ -233,6 +271,8 @@ std::vector<std::string> WriteScenario(const std::string& dir, const Scenario& s
 DepartureVideos WriteDepartureVideos(const std::string& dir, const Scenario& sc,
                                      const site::Site& site, const ScenarioOptions& o,
                                      const DepartureVideoOptions& v) {
+  if (const auto msg = o.Validate(); !msg.empty()) throw ConfigError("simulate: " + msg);
+  if (const auto msg = v.Validate(); !msg.empty()) throw ConfigError("simulate --video: " + msg);
   if (sc.departure.states.empty()) throw ConfigError("simulate: the departure has no states");
   if (sc.true_cameras.size() != site.cameras.size() ||
       sc.departure_render.size() != site.cameras.size())
@@ -282,8 +322,8 @@ DepartureVideos WriteDepartureVideos(const std::string& dir, const Scenario& sc,
   }
   // The truth at the first camera's frame times (GPS time, not stamps).
   out.truth_path = dir + "/departure_truth_video.csv";
-  std::ofstream f(out.truth_path);
-  if (!f) throw InputError(out.truth_path + ": cannot open for writing");
+  files::AtomicFile truth_file(out.truth_path);
+  std::ostream& f = truth_file.out();
   f << "utc,lat_deg,lon_deg,h_ellipsoid_m,e_m,n_m,u_m\n";
   const auto frame = site.Frame();
   const TimeNs offset = FromSeconds(o.clock_offset_s);
@@ -295,7 +335,7 @@ DepartureVideos WriteDepartureVideos(const std::string& dir, const Scenario& sc,
                      FormatUtc(t, TimeBase::kUnixEpoch), lla.lat_deg, lla.lon_deg,
                      lla.h_ellipsoid_m, p.x(), p.y(), p.z());
   }
-  if (!f) throw InputError(out.truth_path + ": write failed");
+  truth_file.Commit();
   out.written.push_back(out.truth_path);
   return out;
 }

@@ -12,20 +12,23 @@
 #include <fstream>
 #include <map>
 #include <numbers>
+#include <optional>
 #include <set>
 #include <sstream>
 
 #include "core/toml_names.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 
 namespace deptrack::site {
 namespace {
 
 constexpr double kDegPerRad = 180.0 / std::numbers::pi;
 
-// "file:line" when the node knows its line, else "file".
+// "file:line:column" when the node knows its place, else "file".
 std::string Where(const std::string& file, const toml::source_region& src) {
-  return src.begin.line > 0 ? fmt::format("{}:{}", file, src.begin.line) : file;
+  return src.begin.line > 0 ? fmt::format("{}:{}:{}", file, src.begin.line, src.begin.column)
+                            : file;
 }
 
 // Reads the keys of one TOML table, rejecting keys not in `allowed` up front
@@ -65,7 +68,9 @@ class TableReader {
     const toml::node& n = Required(key);
     if (!n.is_number()) WrongType(key, n, "a number");
     const double v = n.value<double>().value();
-    if (!std::isfinite(v)) Fail(n.source(), fmt::format("key '{}' must be finite", key));
+    if (!std::isfinite(v)) {
+      Fail(n.source(), fmt::format("key '{}' must be a finite number, not {}", key, v));
+    }
     return v;
   }
   double Number(std::string_view key, double fallback) const {
@@ -76,7 +81,7 @@ class TableReader {
     if (!n.is_integer()) WrongType(key, n, "an integer");
     const int64_t v = n.as_integer()->get();
     if (v < 0 || v > 1'000'000) {
-      Fail(n.source(), fmt::format("key '{}' = {} is out of range", key, v));
+      Fail(n.source(), fmt::format("key '{}' = {} is out of range [0, 1000000]", key, v));
     }
     return static_cast<int>(v);
   }
@@ -154,9 +159,7 @@ SurveyPoint ReadPoint(const toml::table& t, const std::string& file, int index,
   SurveyPoint p;
   p.name = r.NonEmptyString("name");
   p.lla.lat_deg = r.Number("lat_deg");
-  p.lla.lon_deg = r.Number("lon_deg");
-  if (std::abs(p.lla.lat_deg) > 90.0) r.Fail(t.source(), "lat_deg must be within [-90, 90]");
-  if (std::abs(p.lla.lon_deg) > 180.0) r.Fail(t.source(), "lon_deg must be within [-180, 180]");
+  p.lla.lon_deg = r.Number("lon_deg");  // ranges: Check(), which names the key's line
   p.height.value = r.Number("height");
   p.height.unit = ParseEnum(r, "height_unit", geo::ParseLengthUnit);
   p.height.datum = ParseEnum(r, "height_datum", geo::ParseHeightDatum);
@@ -206,6 +209,193 @@ double Wrap180(double deg) {
   return deg - 180.0;
 }
 
+// A broken rule of a site: the TOML path of the key (or table) it is about,
+// so the loader can name its line, and a message naming table and key.
+struct Problem {
+  std::string path;  // "camera[1].aim_v_px", "runway.departure_end", "point[2]"
+  std::string message;
+};
+
+// The rules every site obeys, in a file or built in memory (README "Valid
+// ranges"). Returns the first broken one.
+std::optional<Problem> Check(const Site& s) {
+  using namespace limits;
+  auto has_point = [&](const std::string& n) {
+    return std::any_of(s.points.begin(), s.points.end(),
+                       [&](const auto& p) { return p.name == n; });
+  };
+  if (s.points.empty()) return Problem{"point", "no [[point]] entries"};
+  std::set<std::string> names;
+  bool any_msl = false;
+  for (size_t i = 0; i < s.points.size(); ++i) {
+    const SurveyPoint& p = s.points[i];
+    const std::string at = fmt::format("point[{}]", i);
+    const std::string ctx = fmt::format("[[point]] '{}': ", p.name);
+    if (p.name.empty()) return Problem{at, "[[point]] with an empty name"};
+    if (!names.insert(p.name).second) {
+      return Problem{at + ".name", "[[point]] name '" + p.name + "' is used twice"};
+    }
+    if (!(std::abs(p.lla.lat_deg) <= kMaxLatDeg)) {
+      return Problem{at + ".lat_deg",
+                     ctx + fmt::format("key 'lat_deg' = {} must be a latitude in [-90, 90] degrees",
+                                       p.lla.lat_deg)};
+    }
+    if (!(std::abs(p.lla.lon_deg) <= kMaxLonDeg)) {
+      return Problem{
+          at + ".lon_deg",
+          ctx + fmt::format("key 'lon_deg' = {} must be a longitude in [-180, 180] degrees",
+                            p.lla.lon_deg)};
+    }
+    const double h_m = geo::ToMetres(p.height.value, p.height.unit);
+    if (!(h_m >= kSurveyHeightMinM && h_m <= kSurveyHeightMaxM)) {
+      return Problem{
+          at + ".height",
+          ctx + fmt::format("key 'height' = {} {} is outside a survey point's range, {} to {} m "
+                            "({:.1f} to {:.1f} ft)",
+                            p.height.value, geo::ToString(p.height.unit), kSurveyHeightMinM,
+                            kSurveyHeightMaxM, kSurveyHeightMinM / geo::kMetresPerFoot,
+                            kSurveyHeightMaxM / geo::kMetresPerFoot)};
+    }
+    if (!std::isfinite(p.lla.h_ellipsoid_m)) {
+      return Problem{at + ".height", ctx + "the ellipsoidal height is not finite"};
+    }
+    any_msl |= p.height.datum == geo::HeightDatum::kMsl;
+  }
+  if (any_msl && !s.geoid_separation_given) {
+    return Problem{"site", "[site] geoid_separation_m is required because some heights are MSL"};
+  }
+  if (s.geoid_separation_given && !(std::abs(s.geoid_separation_m) <= kMaxGeoidSeparationM)) {
+    return Problem{"site.geoid_separation_m",
+                   fmt::format("[site] key 'geoid_separation_m' = {} must be within ±{} m (the "
+                               "geoid's range on earth)",
+                               s.geoid_separation_m, kMaxGeoidSeparationM)};
+  }
+  if (s.origin_point.empty()) return Problem{"site", "[site] origin is missing"};
+  if (!has_point(s.origin_point)) {
+    return Problem{"site.origin",
+                   "[site] origin: '" + s.origin_point + "' is not a [[point]] name"};
+  }
+  if (!has_point(s.runway_start)) {
+    return Problem{"runway.start",
+                   "[runway] start: '" + s.runway_start + "' is not a [[point]] name"};
+  }
+  if (!has_point(s.runway_departure_end)) {
+    return Problem{"runway.departure_end", "[runway] departure_end: '" + s.runway_departure_end +
+                                               "' is not a [[point]] name"};
+  }
+  // The runway: two distinct ends a plausible runway length apart (an end at
+  // the antipode, or a point typed with the wrong sign, is caught here).
+  const geo::Lla& start = s.Point(s.runway_start).lla;
+  const geo::Lla& der = s.Point(s.runway_departure_end).lla;
+  const double runway_len = geo::SolveGeodesicInverse(start, der).distance_m;
+  if (!(runway_len >= kRunwayMinM && runway_len <= kRunwayMaxM)) {
+    return Problem{
+        "runway.departure_end",
+        fmt::format("[runway]: start '{}' and departure_end '{}' are {:.1f} m apart; a "
+                    "runway is {} m to {} m long",
+                    s.runway_start, s.runway_departure_end, runway_len, kRunwayMinM, kRunwayMaxM)};
+  }
+  const double rise_m = std::abs(start.h_ellipsoid_m - der.h_ellipsoid_m);
+  if (!(rise_m <= kMaxRunwaySlope * runway_len)) {
+    return Problem{"runway.departure_end",
+                   fmt::format("[runway]: the heights of start '{}' and departure_end '{}' differ "
+                               "by {:.1f} m over {:.1f} m, a slope above {} % (a unit or datum "
+                               "slip?)",
+                               s.runway_start, s.runway_departure_end, rise_m, runway_len,
+                               100 * kMaxRunwaySlope)};
+  }
+  const geo::Lla& origin = s.Point(s.origin_point).lla;
+  for (size_t i = 0; i < s.points.size(); ++i) {
+    const double d = geo::SolveGeodesicInverse(origin, s.points[i].lla).distance_m;
+    if (!(d <= kMaxPointDistanceM)) {
+      return Problem{
+          fmt::format("point[{}].lat_deg", i),
+          fmt::format("[[point]] '{}' is {:.1f} km from the origin '{}'; every point "
+                      "of a site lies within {} km of it",
+                      s.points[i].name, d / 1000, s.origin_point, kMaxPointDistanceM / 1000)};
+    }
+  }
+  std::set<std::string> cams;
+  for (size_t i = 0; i < s.cameras.size(); ++i) {
+    const CameraInstall& c = s.cameras[i];
+    const std::string at = fmt::format("camera[{}]", i);
+    const std::string ctx = "[[camera]] '" + c.name + "': ";
+    auto bad = [&](std::string_view key, const std::string& what) {
+      return Problem{at + "." + std::string(key), ctx + fmt::format("key '{}' {}", key, what)};
+    };
+    if (c.name.empty()) return Problem{at, "[[camera]] with an empty name"};
+    if (!cams.insert(c.name).second) {
+      return Problem{at + ".name", "[[camera]] name '" + c.name + "' is used twice"};
+    }
+    if (!has_point(c.point)) {
+      return Problem{at + ".point", ctx + "point '" + c.point + "' is not a [[point]] name"};
+    }
+    if (!c.aim_point.empty()) {
+      if (!has_point(c.aim_point)) {
+        return Problem{at + ".aim_point",
+                       ctx + "aim_point '" + c.aim_point + "' is not a [[point]] name"};
+      }
+      if (geo::SolveGeodesicInverse(s.Point(c.point).lla, s.Point(c.aim_point).lla).distance_m <
+          1.0) {
+        return Problem{at + ".aim_point",
+                       ctx + "aim_point is less than 1 m from the camera's point"};
+      }
+    }
+    if (!(std::abs(c.mount_height_m) <= kMaxMountHeightM)) {
+      return bad("mount_height_m",
+                 fmt::format("= {} must be within ±{} m", c.mount_height_m, kMaxMountHeightM));
+    }
+    for (const auto& [key, v] : {std::pair<std::string_view, int>{"image_width", c.image_width},
+                                 {"image_height", c.image_height}}) {
+      if (v < kImageMinPx || v > kImageMaxPx) {
+        return bad(key,
+                   fmt::format("= {} must be in [{}, {}] pixels", v, kImageMinPx, kImageMaxPx));
+      }
+    }
+    if (!(c.pixel_pitch_um >= kPixelPitchMinUm && c.pixel_pitch_um <= kPixelPitchMaxUm)) {
+      return bad("pixel_pitch_um",
+                 fmt::format("= {} must be in [{}, {}] micrometres", c.pixel_pitch_um,
+                             kPixelPitchMinUm, kPixelPitchMaxUm));
+    }
+    if (!(c.focal_length_mm >= kFocalLengthMinMm && c.focal_length_mm <= kFocalLengthMaxMm)) {
+      return bad("focal_length_mm", fmt::format("= {} must be in [{}, {}] mm", c.focal_length_mm,
+                                                kFocalLengthMinMm, kFocalLengthMaxMm));
+    }
+    if (!(c.pixel_noise_px >= kPixelNoiseMinPx && c.pixel_noise_px <= kPixelNoiseMaxPx)) {
+      return bad("pixel_noise_px", fmt::format("= {} must be in [{}, {}] pixels", c.pixel_noise_px,
+                                               kPixelNoiseMinPx, kPixelNoiseMaxPx));
+    }
+    const bool u_centre = c.aim_u_px == -1, v_centre = c.aim_v_px == -1;
+    if (!u_centre && !(c.aim_u_px >= -0.5 && c.aim_u_px <= c.image_width - 0.5)) {
+      return bad("aim_u_px", fmt::format("= {} must be -1 (centre) or in [-0.5, {}]", c.aim_u_px,
+                                         c.image_width - 0.5));
+    }
+    if (!v_centre && !(c.aim_v_px >= -0.5 && c.aim_v_px <= c.image_height - 0.5)) {
+      return bad("aim_v_px", fmt::format("= {} must be -1 (centre) or in [-0.5, {}]", c.aim_v_px,
+                                         c.image_height - 0.5));
+    }
+  }
+  // The stereo pair (the first two cameras, as the planner and the report
+  // take them): lens to lens a plausible baseline.
+  if (s.cameras.size() >= 2) {
+    const geo::LocalFrame frame(origin);
+    auto lens = [&](const CameraInstall& c) {
+      geo::Lla l = s.Point(c.point).lla;
+      l.h_ellipsoid_m += c.mount_height_m;
+      return frame.EnuFromLla(l);
+    };
+    const double baseline = (lens(s.cameras[1]) - lens(s.cameras[0])).norm();
+    if (!(baseline >= kBaselineMinM && baseline <= kBaselineMaxM)) {
+      return Problem{"camera[1].point",
+                     fmt::format("[[camera]] '{}' and '{}': the stereo baseline (lens to lens) is "
+                                 "{:.3f} m; it must be {} m to {} km",
+                                 s.cameras[0].name, s.cameras[1].name, baseline, kBaselineMinM,
+                                 kBaselineMaxM / 1000)};
+    }
+  }
+  return std::nullopt;
+}
+
 }  // namespace
 
 const SurveyPoint& Site::Point(const std::string& point_name) const {
@@ -229,84 +419,8 @@ geo::RunwayFrame Site::Runway() const {
 }
 
 std::string Site::Validate() const {
-  const std::string file = source.empty() ? "site" : source;
-  auto msg = [&](const std::string& m) { return file + ": " + m; };
-  auto has_point = [&](const std::string& n) {
-    return std::any_of(points.begin(), points.end(), [&](const auto& p) { return p.name == n; });
-  };
-  if (points.empty()) return msg("no [[point]] entries");
-  std::set<std::string> names;
-  bool any_msl = false;
-  for (const auto& p : points) {
-    if (p.name.empty()) return msg("[[point]] with an empty name");
-    if (!names.insert(p.name).second) return msg("[[point]] name '" + p.name + "' is used twice");
-    if (!(std::abs(p.lla.lat_deg) <= 90.0) || !(std::abs(p.lla.lon_deg) <= 180.0) ||
-        !std::isfinite(p.lla.h_ellipsoid_m)) {
-      return msg("[[point]] '" + p.name + "': lat_deg/lon_deg/height out of range");
-    }
-    any_msl |= p.height.datum == geo::HeightDatum::kMsl;
-  }
-  if (any_msl && !geoid_separation_given) {
-    return msg("[site] geoid_separation_m is required because some heights are MSL");
-  }
-  if (geoid_separation_given && !(std::abs(geoid_separation_m) <= 120.0)) {
-    return msg("[site] geoid_separation_m must be within ±120 m (the geoid's range on earth)");
-  }
-  if (origin_point.empty()) return msg("[site] origin is missing");
-  if (!has_point(origin_point)) {
-    return msg("[site] origin: '" + origin_point + "' is not a [[point]] name");
-  }
-  if (!has_point(runway_start)) {
-    return msg("[runway] start: '" + runway_start + "' is not a [[point]] name");
-  }
-  if (!has_point(runway_departure_end)) {
-    return msg("[runway] departure_end: '" + runway_departure_end + "' is not a [[point]] name");
-  }
-  const double runway_len =
-      geo::SolveGeodesicInverse(Point(runway_start).lla, Point(runway_departure_end).lla)
-          .distance_m;
-  if (!(runway_len >= 100.0)) {
-    return msg(
-        fmt::format("[runway]: start and departure_end are only {:.1f} m apart", runway_len));
-  }
-  std::set<std::string> cams;
-  for (const auto& c : cameras) {
-    const std::string ctx = "[[camera]] '" + c.name + "': ";
-    if (c.name.empty()) return msg("[[camera]] with an empty name");
-    if (!cams.insert(c.name).second) return msg("[[camera]] name '" + c.name + "' is used twice");
-    if (!has_point(c.point)) return msg(ctx + "point '" + c.point + "' is not a [[point]] name");
-    if (!c.aim_point.empty()) {
-      if (!has_point(c.aim_point)) {
-        return msg(ctx + "aim_point '" + c.aim_point + "' is not a [[point]] name");
-      }
-      if (geo::SolveGeodesicInverse(Point(c.point).lla, Point(c.aim_point).lla).distance_m < 1.0) {
-        return msg(ctx + "aim_point is less than 1 m from the camera's point");
-      }
-    }
-    if (!(std::abs(c.mount_height_m) <= 100.0)) return msg(ctx + "mount_height_m must be ±100 m");
-    if (c.image_width <= 0 || c.image_height <= 0) {
-      return msg(ctx + "image_width and image_height must be positive");
-    }
-    if (!(c.pixel_pitch_um > 0.0 && c.pixel_pitch_um < 1000.0)) {
-      return msg(ctx + "pixel_pitch_um must be in (0, 1000)");
-    }
-    if (!(c.focal_length_mm > 0.0 && c.focal_length_mm < 10000.0)) {
-      return msg(ctx + "focal_length_mm must be in (0, 10000)");
-    }
-    if (!(c.pixel_noise_px >= 0.0 && c.pixel_noise_px < 100.0)) {
-      return msg(ctx + "pixel_noise_px must be in [0, 100)");
-    }
-    const bool u_centre = c.aim_u_px == -1, v_centre = c.aim_v_px == -1;
-    if (!u_centre && !(c.aim_u_px >= -0.5 && c.aim_u_px <= c.image_width - 0.5)) {
-      return msg(ctx +
-                 fmt::format("aim_u_px must be -1 (centre) or in [-0.5, {}]", c.image_width - 0.5));
-    }
-    if (!v_centre && !(c.aim_v_px >= -0.5 && c.aim_v_px <= c.image_height - 0.5)) {
-      return msg(
-          ctx + fmt::format("aim_v_px must be -1 (centre) or in [-0.5, {}]", c.image_height - 0.5));
-    }
-  }
-  return "";
+  const auto problem = Check(*this);
+  return problem ? (source.empty() ? "site" : source) + ": " + problem->message : "";
 }
 
 Site SiteFromToml(const std::string& text, const std::string& source_name) {
@@ -360,16 +474,19 @@ Site SiteFromToml(const std::string& text, const std::string& source_name) {
   for (const toml::table* t : ArrayOfTables(root, "camera", source_name)) {
     site.cameras.push_back(ReadCamera(*t, source_name, ++index));
   }
-  if (const std::string problem = site.Validate(); !problem.empty()) throw ConfigError(problem);
+  if (const auto problem = Check(site)) {
+    // At the offending key's line, or its table's when the key is absent.
+    const toml::node* n = root.at_path(problem->path).node();
+    if (n == nullptr) n = root.at_path(problem->path.substr(0, problem->path.rfind('.'))).node();
+    throw ConfigError(
+        fmt::format("{}: {}", n ? Where(source_name, n->source()) : source_name, problem->message));
+  }
   return site;
 }
 
 Site LoadSite(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw ConfigError(path + ": cannot open site file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return SiteFromToml(ss.str(), path);
+  return SiteFromToml(
+      files::ReadTextFile(path, "site file", files::kMaxConfigBytes, files::Kind::kConfig), path);
 }
 
 std::string Describe(const Site& site) {

@@ -7,17 +7,21 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string_view>
 
 #include "core/toml_names.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 #include "deptrack/track/tracker.hpp"
 
 namespace deptrack::track {
 namespace {
 
+// "file:line:column" when the node knows its place, else "file".
 std::string Where(const std::string& file, const toml::source_region& src) {
-  return src.begin.line > 0 ? fmt::format("{}:{}", file, src.begin.line) : file;
+  return src.begin.line > 0 ? fmt::format("{}:{}:{}", file, src.begin.line, src.begin.column)
+                            : file;
 }
 
 template <typename E>
@@ -56,7 +60,9 @@ class TomlOptionReader {
     if (n == nullptr) return;
     if (!n->is_number()) WrongType(key, *n, "a number");
     const double v = n->value<double>().value();
-    if (!std::isfinite(v)) Fail(n->source(), fmt::format("key '{}' must be finite", key));
+    if (!std::isfinite(v)) {
+      Fail(n->source(), fmt::format("key '{}' must be a finite number, not {}", key, v));
+    }
     field = v;
   }
   void Bool(std::string_view key, bool& field) {
@@ -112,110 +118,126 @@ class TomlOptionReader {
   std::vector<std::string_view> known_;
 };
 
-bool Finite(double v) { return std::isfinite(v); }
+// The first broken rule of a TrackerOptions: the key a person would change
+// and the message naming it.
+struct Problem {
+  std::string key;
+  std::string message;
+};
+
+// Collects the first failed check; later checks are skipped. Bounds are
+// inclusive unless `open_low` (then lo < v); NaN and infinity always fail.
+class Checker {
+ public:
+  void Real(std::string_view key, double v, double lo, double hi, std::string_view unit,
+            bool open_low = false) {
+    if (problem_) return;
+    const bool ok = std::isfinite(v) && (open_low ? v > lo : v >= lo) && v <= hi;
+    if (!ok) {
+      Fail(key, fmt::format("{} = {} must be in {}{}, {}]{}{}", key, v, open_low ? "(" : "[", lo,
+                            hi, unit.empty() ? "" : " ", unit));
+    }
+  }
+  void Int(std::string_view key, long long v, long long lo, long long hi,
+           std::string_view unit = "") {
+    if (problem_) return;
+    if (v < lo || v > hi) {
+      Fail(key, fmt::format("{} = {} must be in [{}, {}]{}{}", key, v, lo, hi,
+                            unit.empty() ? "" : " ", unit));
+    }
+  }
+  void Require(bool ok, std::string_view key, const std::string& message) {
+    if (!problem_ && !ok) Fail(key, message);
+  }
+  const std::optional<Problem>& problem() const { return problem_; }
+
+ private:
+  void Fail(std::string_view key, std::string message) {
+    problem_ = Problem{std::string(key), std::move(message)};
+  }
+  std::optional<Problem> problem_;
+};
+
+// Valid ranges of the tracker options (README "Valid ranges"). Pixel
+// distances and image coordinates are bounded by the largest image side a
+// site may have (16384 px), areas by the largest image.
+constexpr int kMaxSidePx = 16384;
+constexpr double kMaxSide = kMaxSidePx;
+constexpr double kMaxAreaPx = kMaxSide * kMaxSide;
+
+std::optional<Problem> Check(const TrackerOptions& o) {
+  Checker c;
+  c.Int("frame_gap", o.frame_gap, 1, 1000, "frames");
+  c.Int("frame_gap_max", o.frame_gap_max, o.frame_gap, 1000, "frames (from frame_gap)");
+  c.Real("gap_min_separation_px", o.gap_min_separation_px, 0, kMaxSide, "px", true);
+  c.Require(std::isfinite(o.gap_max_separation_px) &&
+                o.gap_max_separation_px > o.gap_min_separation_px &&
+                o.gap_max_separation_px <= kMaxSide,
+            "gap_max_separation_px",
+            fmt::format("gap_max_separation_px = {} must exceed gap_min_separation_px = {} and be "
+                        "at most {} px",
+                        o.gap_max_separation_px, o.gap_min_separation_px, kMaxSidePx));
+  c.Int("diff_low_gray", o.diff_low_gray, 1, 255, "grey levels");
+  c.Int("diff_high_gray", o.diff_high_gray, o.diff_low_gray, 255,
+        "grey levels (from diff_low_gray)");
+  // Even kernels have no centre pixel: open and close would shift the blob
+  // by half a pixel and bias the centroid.
+  c.Require(o.open_kernel_px >= 1 && o.open_kernel_px <= 31 && o.open_kernel_px % 2 == 1,
+            "open_kernel_px",
+            fmt::format("open_kernel_px = {} must be odd, 1 to 31", o.open_kernel_px));
+  c.Require(o.close_kernel_px >= 1 && o.close_kernel_px <= 31 && o.close_kernel_px % 2 == 1,
+            "close_kernel_px",
+            fmt::format("close_kernel_px = {} must be odd, 1 to 31", o.close_kernel_px));
+  c.Int("start_side_width_px", o.start_side_width_px, 1, kMaxSidePx, "px");
+  c.Int("start_row_top_px", o.start_row_top_px, 0, kMaxSidePx - 1, "px");
+  c.Int("start_row_bottom_px", o.start_row_bottom_px, o.start_row_top_px + 1LL, kMaxSidePx,
+        "px (above start_row_top_px)");
+  c.Int("start_rect_x_px", o.start_rect_x_px, 0, kMaxSidePx - 1, "px");
+  c.Int("start_rect_y_px", o.start_rect_y_px, 0, kMaxSidePx - 1, "px");
+  c.Int("start_rect_width_px", o.start_rect_width_px, 1, kMaxSidePx, "px");
+  c.Int("start_rect_height_px", o.start_rect_height_px, 1, kMaxSidePx, "px");
+  c.Real("window_margin_px", o.window_margin_px, 0, kMaxSide, "px");
+  c.Real("window_sigma", o.window_sigma, 0, 100, "sigmas");
+  c.Real("window_coast_growth_px", o.window_coast_growth_px, 0, 1000, "px per frame");
+  c.Real("max_area_px", o.max_area_px, 0, kMaxAreaPx, "px", true);
+  c.Real("acquire_min_area_px", o.acquire_min_area_px, 0, o.max_area_px, "px (to max_area_px)",
+         true);
+  c.Real("track_min_area_px", o.track_min_area_px, 0, o.max_area_px, "px (to max_area_px)", true);
+  c.Real("merge_gap_px", o.merge_gap_px, 0, 1000, "px");
+  c.Real("lobe_pair_max_px", o.lobe_pair_max_px, 0, kMaxSide, "px");
+  c.Real("gate_chi2", o.gate_chi2, 0, 1000, "", true);
+  c.Real("max_lobe_imbalance", o.max_lobe_imbalance, 0, 1, "", true);
+  c.Real("max_area_ratio", o.max_area_ratio, 1, 1000, "", true);
+  c.Real("silhouette_sigma", o.silhouette_sigma, 0, 100, "sigmas", true);
+  c.Int("silhouette_margin_px", o.silhouette_margin_px, 2, 1000, "px");
+  c.Real("silhouette_min_area_px", o.silhouette_min_area_px, 0, o.max_area_px,
+         "px (to max_area_px)");
+  c.Real("accel_noise_px_s2", o.accel_noise_px_s2, 0, 1e6, "px/s²", true);
+  c.Real("measurement_noise_px", o.measurement_noise_px, 0, 100, "px", true);
+  c.Int("confirm_hits", o.confirm_hits, 2, 32, "detections");
+  c.Int("confirm_window", o.confirm_window, o.confirm_hits, 32, "frames (from confirm_hits)");
+  c.Real("max_speed_px_per_frame", o.max_speed_px_per_frame, 0, kMaxSide, "px", true);
+  c.Require(std::isfinite(o.min_speed_px_per_frame) && o.min_speed_px_per_frame >= 0 &&
+                o.min_speed_px_per_frame < o.max_speed_px_per_frame,
+            "min_speed_px_per_frame",
+            fmt::format("min_speed_px_per_frame = {} must be in [0, max_speed_px_per_frame = {})",
+                        o.min_speed_px_per_frame, o.max_speed_px_per_frame));
+  c.Real("max_vertical_ratio", o.max_vertical_ratio, 0, 1000, "", true);
+  c.Int("max_coast_frames", o.max_coast_frames, 0, 100000, "frames");
+  c.Real("end_area_px", o.end_area_px, 0, o.max_area_px, "px (to max_area_px)");
+  c.Int("end_frames", o.end_frames, 1, 100000, "detections");
+  c.Int("max_tentatives", o.max_tentatives, 1, 1000, "hypotheses");
+  c.Int("illumination_grid_step_px", o.illumination_grid_step_px, 1, kMaxSidePx, "px");
+  c.Real("illumination_jump_gray", o.illumination_jump_gray, 0, 255, "grey levels", true);
+  c.Real("max_changed_fraction", o.max_changed_fraction, 0, 1, "", true);
+  return c.problem();
+}
 
 }  // namespace
 
 std::string TrackerOptions::Validate() const {
-  // Each check names the key a person would change.
-  if (frame_gap < 1) return fmt::format("frame_gap = {} must be at least 1", frame_gap);
-  if (frame_gap_max < frame_gap || frame_gap_max > 1000) {
-    return fmt::format("frame_gap_max = {} must be in [frame_gap = {}, 1000]", frame_gap_max,
-                       frame_gap);
-  }
-  if (!Finite(gap_min_separation_px) || gap_min_separation_px <= 0) {
-    return "gap_min_separation_px must be positive";
-  }
-  if (!Finite(gap_max_separation_px) || gap_max_separation_px <= gap_min_separation_px) {
-    return fmt::format("gap_max_separation_px = {} must exceed gap_min_separation_px = {}",
-                       gap_max_separation_px, gap_min_separation_px);
-  }
-  if (diff_low_gray < 1 || diff_low_gray > 255) {
-    return fmt::format("diff_low_gray = {} must be in [1, 255]", diff_low_gray);
-  }
-  if (diff_high_gray < diff_low_gray || diff_high_gray > 255) {
-    return fmt::format("diff_high_gray = {} must be in [diff_low_gray = {}, 255]", diff_high_gray,
-                       diff_low_gray);
-  }
-  // Even kernels have no centre pixel: open and close would shift the blob
-  // by half a pixel and bias the centroid.
-  if (open_kernel_px < 1 || open_kernel_px > 31 || open_kernel_px % 2 == 0) {
-    return fmt::format("open_kernel_px = {} must be odd, 1 to 31", open_kernel_px);
-  }
-  if (close_kernel_px < 1 || close_kernel_px > 31 || close_kernel_px % 2 == 0) {
-    return fmt::format("close_kernel_px = {} must be odd, 1 to 31", close_kernel_px);
-  }
-  if (start_side_width_px < 1) return "start_side_width_px must be at least 1";
-  if (start_row_top_px < 0 || start_row_bottom_px <= start_row_top_px) {
-    return fmt::format(
-        "start_row_top_px = {} and start_row_bottom_px = {} must satisfy 0 <= top < bottom",
-        start_row_top_px, start_row_bottom_px);
-  }
-  if (start_rect_x_px < 0 || start_rect_y_px < 0 || start_rect_width_px < 1 ||
-      start_rect_height_px < 1) {
-    return "start_rect_x_px, start_rect_y_px must be >= 0 and start_rect_width_px, "
-           "start_rect_height_px >= 1";
-  }
-  if (!Finite(window_margin_px) || window_margin_px < 0) return "window_margin_px must be >= 0";
-  if (!Finite(window_sigma) || window_sigma < 0) return "window_sigma must be >= 0";
-  if (!Finite(window_coast_growth_px) || window_coast_growth_px < 0) {
-    return "window_coast_growth_px must be >= 0";
-  }
-  if (!Finite(max_area_px) || max_area_px <= 0) return "max_area_px must be positive";
-  if (!Finite(acquire_min_area_px) || acquire_min_area_px <= 0 ||
-      acquire_min_area_px > max_area_px) {
-    return fmt::format("acquire_min_area_px = {} must be in (0, max_area_px = {}]",
-                       acquire_min_area_px, max_area_px);
-  }
-  if (!Finite(track_min_area_px) || track_min_area_px <= 0 || track_min_area_px > max_area_px) {
-    return fmt::format("track_min_area_px = {} must be in (0, max_area_px = {}]", track_min_area_px,
-                       max_area_px);
-  }
-  if (!Finite(merge_gap_px) || merge_gap_px < 0) return "merge_gap_px must be >= 0";
-  if (!Finite(lobe_pair_max_px) || lobe_pair_max_px < 0) return "lobe_pair_max_px must be >= 0";
-  if (!Finite(gate_chi2) || gate_chi2 <= 0) return "gate_chi2 must be positive";
-  if (!Finite(max_lobe_imbalance) || max_lobe_imbalance <= 0 || max_lobe_imbalance > 1) {
-    return "max_lobe_imbalance must be in (0, 1]";
-  }
-  if (!Finite(max_area_ratio) || max_area_ratio <= 1) return "max_area_ratio must exceed 1";
-  if (!Finite(silhouette_sigma) || silhouette_sigma <= 0) return "silhouette_sigma must be > 0";
-  if (silhouette_margin_px < 2) return "silhouette_margin_px must be >= 2";
-  if (!Finite(silhouette_min_area_px) || silhouette_min_area_px < 0)
-    return "silhouette_min_area_px must be >= 0";
-  if (!Finite(accel_noise_px_s2) || accel_noise_px_s2 <= 0) {
-    return "accel_noise_px_s2 must be positive";
-  }
-  if (!Finite(measurement_noise_px) || measurement_noise_px <= 0) {
-    return "measurement_noise_px must be positive";
-  }
-  if (confirm_hits < 2) return fmt::format("confirm_hits = {} must be at least 2", confirm_hits);
-  if (confirm_window < confirm_hits || confirm_window > 32) {
-    return fmt::format("confirm_window = {} must be in [confirm_hits = {}, 32]", confirm_window,
-                       confirm_hits);
-  }
-  if (!Finite(max_speed_px_per_frame) || max_speed_px_per_frame <= 0) {
-    return "max_speed_px_per_frame must be positive";
-  }
-  if (!Finite(min_speed_px_per_frame) || min_speed_px_per_frame < 0 ||
-      min_speed_px_per_frame >= max_speed_px_per_frame) {
-    return fmt::format("min_speed_px_per_frame = {} must be in [0, max_speed_px_per_frame = {})",
-                       min_speed_px_per_frame, max_speed_px_per_frame);
-  }
-  if (!Finite(max_vertical_ratio) || max_vertical_ratio <= 0) {
-    return "max_vertical_ratio must be positive";
-  }
-  if (max_coast_frames < 0) return "max_coast_frames must be >= 0";
-  if (!Finite(end_area_px) || end_area_px < 0) return "end_area_px must be >= 0";
-  if (end_frames < 1) return "end_frames must be at least 1";
-  if (max_tentatives < 1) return "max_tentatives must be at least 1";
-  if (illumination_grid_step_px < 1) return "illumination_grid_step_px must be at least 1";
-  if (!Finite(illumination_jump_gray) || illumination_jump_gray <= 0) {
-    return "illumination_jump_gray must be positive";
-  }
-  if (!Finite(max_changed_fraction) || max_changed_fraction <= 0 || max_changed_fraction > 1) {
-    return "max_changed_fraction must be in (0, 1]";
-  }
-  return "";
+  const auto problem = Check(*this);
+  return problem ? problem->message : "";
 }
 
 TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where) {
@@ -274,14 +296,20 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
   r.Bool("illumination_compensation", o.illumination_compensation);
   r.Number("max_changed_fraction", o.max_changed_fraction);
   r.RejectUnknown();
-  if (const std::string problem = o.Validate(); !problem.empty()) r.Fail(r.source(), problem);
+  if (const auto problem = Check(o)) {
+    // At the key's line when the file sets it, else at the table's.
+    const toml::node* n = table.get(problem->key);
+    r.Fail(n != nullptr ? n->source() : r.source(), problem->message);
+  }
   return o;
 }
 
 TrackerOptions LoadTrackerOptions(const std::string& path) {
   toml::table doc;
   try {
-    doc = toml::parse_file(path);
+    doc = toml::parse(files::ReadTextFile(path, "tracker options file", files::kMaxConfigBytes,
+                                          files::Kind::kConfig),
+                      path);
   } catch (const toml::parse_error& e) {
     const auto& b = e.source().begin;
     throw ConfigError(
@@ -290,6 +318,20 @@ TrackerOptions LoadTrackerOptions(const std::string& path) {
   const auto* table = doc["tracker"].as_table();
   if (!table) throw ConfigError(path + ": no [tracker] table");
   return TrackerOptionsFromToml(*table, path);
+}
+
+TrackerOptions TrackerOptionsFromText(const std::string& text, const std::string& source_name) {
+  toml::table doc;
+  try {
+    doc = toml::parse(files::StripBom(text), source_name);
+  } catch (const toml::parse_error& e) {
+    const auto& b = e.source().begin;
+    throw ConfigError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_name, b.line, b.column,
+                                  e.description()));
+  }
+  const auto* table = doc["tracker"].as_table();
+  if (!table) throw ConfigError(source_name + ": no [tracker] table");
+  return TrackerOptionsFromToml(*table, source_name);
 }
 
 }  // namespace deptrack::track

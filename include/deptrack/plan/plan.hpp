@@ -16,6 +16,7 @@
 //
 // Pure functions of the site and options; thread-compatible value types.
 
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <utility>
@@ -47,6 +48,20 @@ struct NominalOverrides {
 camera::Pinhole MakeNominalCamera(const site::Site& site, const std::string& name,
                                   const NominalOverrides& overrides = {});
 camera::ImageSize NominalImageSize(const site::Site& site, const std::string& name);
+
+// Valid ranges of the planner's grid (README "Valid ranges"), checked by
+// PlanOptions::Validate; the lens override uses the site file's focal
+// length range.
+inline constexpr double kMinRangeM = -10000.0;  // range_min_m, range_max_m from the boxes
+inline constexpr double kMaxRangeM = 50000.0;
+inline constexpr double kMinRangeStepM = 1.0;
+inline constexpr double kMaxRangeStepM = 10000.0;
+inline constexpr double kMinHeightM = -100.0;  // each of heights_m, above the runway
+inline constexpr double kMaxHeightM = 10000.0;
+inline constexpr double kMaxCrossM = 10000.0;    // |each of cross_m|
+inline constexpr std::size_t kMaxListSize = 64;  // heights_m, cross_m
+inline constexpr double kMaxCells = 1e6;         // ranges × heights × cross offsets
+inline constexpr double kMaxOverlapSamples = 1e7;
 
 struct PlanOptions {
   std::vector<std::string> cameras;  // empty: the site's first two cameras

@@ -42,9 +42,14 @@ struct DepartureOptions {
   double jitter_accel_mps2 = 0.15;  // σ of the white-noise acceleration per axis, m/s²
   double jitter_tau_s = 5.0;        // correlation time of that acceleration, s
   std::uint64_t seed = 1;
+  // Empty when valid, else a message naming the field: rate 0.1..1000 Hz,
+  // duration (0, 3600] s, speeds, accelerations and angles physical, all
+  // finite (README "Valid ranges").
+  std::string Validate() const;
 };
 
-// The trajectory in the ENU frame of the runway's LocalFrame. The roll
+// The trajectory in the ENU frame of the runway's LocalFrame. Throws
+// ConfigError when the options do not Validate(). The roll
 // follows the runway surface (falling linearly from the start to the DER);
 // after lift-off, heights are above the lift-off point, in the runway frame
 // (so along the local vertical, with the earth's curvature).
@@ -54,7 +59,8 @@ std::vector<StateEnu> SimulateDeparture(const geo::RunwayFrame& runway,
 // State at time t by linear interpolation; t is clamped to the track.
 StateEnu InterpolateState(const std::vector<StateEnu>& track, TimeNs t);
 
-// The truth a GPS receiver would log: samples at rate_hz, positions in LLA.
+// The truth a GPS receiver would log: samples at rate_hz (0.1 .. 1000 Hz,
+// else ConfigError), positions in LLA.
 io::TruthTrack ToTruthTrack(const std::vector<StateEnu>& track, const geo::LocalFrame& frame,
                             double rate_hz, TimeBase base);
 
@@ -70,10 +76,14 @@ struct ObservationOptions {
   double outlier_fraction = 0.0;  // fraction of detections replaced by gross errors
   double outlier_px = 40.0;       // size of those errors, pixels
   std::uint64_t seed = 2;
+  // Empty when valid, else a message naming the field: rate 0.1..1000 Hz,
+  // |clock_offset_s| <= 1 day, sizes and fractions in range, all finite.
+  std::string Validate() const;
 };
 
 // The centroid track one camera would report: frames where the aircraft is in
 // front of the camera, inside the image and at least min_area_px big.
+// Throws ConfigError when the options do not Validate().
 io::Track2d ObserveTrack(const camera::Camera& camera, const camera::ImageSize& image,
                          const std::vector<StateEnu>& track, const ObservationOptions& opts,
                          const std::string& camera_name);

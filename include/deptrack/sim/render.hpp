@@ -141,10 +141,14 @@ RenderedFrame RenderFrame(const camera::Camera& camera, camera::ImageSize size,
                           const SceneState& state, const RenderOptions& options,
                           std::mt19937_64& rng);
 
+// Bounds of one rendered video (VideoOptions::Validate, RenderVideo).
+inline constexpr double kMaxVideoDurationS = 86400.0;
+inline constexpr double kMaxVideoFrames = 1e6;
+
 struct VideoOptions {
-  double frame_rate_hz = 15.0;
-  TimeNs first_frame_t = 0;  // true time of frame 0; 0 = the track's first state
-  double duration_s = 0.0;   // rendered length, s; <= 0 = to the end of the track
+  double frame_rate_hz = 15.0;  // 0.1 .. 1000 Hz
+  TimeNs first_frame_t = 0;     // true time of frame 0; 0 = the track's first state
+  double duration_s = 0.0;      // rendered length, s; <= 0 = to the end of the track
   // The camera clock runs clock_offset_s behind GPS: a frame exposed at true
   // time t carries the stamp t − offset (as sim::ObservationOptions).
   double clock_offset_s = 0.0;

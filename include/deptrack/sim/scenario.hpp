@@ -16,8 +16,19 @@
 
 namespace deptrack::sim {
 
+// Valid ranges of the scenario (README "Valid ranges"), checked by
+// Validate() before anything is simulated: a frame rate of 1e6 Hz would
+// otherwise run for hours, and one beyond 1e9 Hz round to a zero step and
+// never end.
+inline constexpr std::uint64_t kMaxSeed = 4294967295;  // 2^32 - 1
+inline constexpr double kMinRateHz = 0.1;              // frame and GPS rates
+inline constexpr double kMaxRateHz = 1000.0;
+inline constexpr double kMaxClockOffsetS = 86400.0;  // |clock_offset_s|, a day
+inline constexpr double kMaxVideoSeconds = 3600.0;   // DepartureVideoOptions::max_seconds
+inline constexpr TimeNs kMaxStartNs = 4102444800LL * kNsPerSecond;  // t0 before 2100-01-01
+
 struct ScenarioOptions {
-  std::uint64_t seed = 42;
+  std::uint64_t seed = 42;                // 0 .. kMaxSeed
   TimeNs t0 = FromSeconds(1374838153.0);  // 2013-07-26T11:29:13Z, first flight's brake release
   double pixel_sigma_px = 0.5;            // centroid noise, pixels
   double frame_rate_hz = 15.0;            // camera frame rate, Hz
@@ -81,6 +92,8 @@ struct DepartureVideoOptions {
   int jpeg_quality = 90;
   double max_seconds = 0.0;     // > 0: at most this long (short test clips)
   double max_range_m = 8000.0;  // stop once the aircraft is this far from the cameras
+  // Empty when valid, else a message naming the field.
+  std::string Validate() const;
 };
 
 struct DepartureVideos {

@@ -13,6 +13,35 @@
 
 namespace deptrack::site {
 
+// Valid ranges of the site file's quantities (README "Valid ranges"); the
+// loader and Site::Validate reject anything outside them, and NaN and
+// infinity always. The command-line overrides of the same quantities use
+// the same bounds.
+namespace limits {
+inline constexpr double kMaxLatDeg = 90.0;
+inline constexpr double kMaxLonDeg = 180.0;
+// A survey point's height as given (either datum), metres; in feet
+// -1640.4 ... 32808.4.
+inline constexpr double kSurveyHeightMinM = -500.0;
+inline constexpr double kSurveyHeightMaxM = 10000.0;
+inline constexpr double kMaxGeoidSeparationM = 120.0;  // |N|; the geoid spans -106 ... +85 m
+inline constexpr double kMaxPointDistanceM = 50000.0;  // every survey point from the origin
+inline constexpr double kRunwayMinM = 100.0;           // start to departure end
+inline constexpr double kRunwayMaxM = 6000.0;
+inline constexpr double kMaxRunwaySlope = 0.05;    // height difference of the ends / length
+inline constexpr double kMaxMountHeightM = 100.0;  // |mount_height_m|
+inline constexpr int kImageMinPx = 16;             // each side
+inline constexpr int kImageMaxPx = 16384;
+inline constexpr double kPixelPitchMinUm = 0.5;
+inline constexpr double kPixelPitchMaxUm = 100.0;
+inline constexpr double kFocalLengthMinMm = 1.0;
+inline constexpr double kFocalLengthMaxMm = 2000.0;
+inline constexpr double kPixelNoiseMinPx = 0.01;
+inline constexpr double kPixelNoiseMaxPx = 100.0;
+inline constexpr double kBaselineMinM = 1.0;  // lens to lens, the first two cameras
+inline constexpr double kBaselineMaxM = 10000.0;
+}  // namespace limits
+
 struct SurveyPoint {
   std::string name;
   geo::Lla lla;        // converted: ellipsoidal metres
@@ -56,7 +85,9 @@ struct Site {
   const CameraInstall& Camera(const std::string& name) const;  // throws InputError
   geo::LocalFrame Frame() const;                               // ENU about origin_point
   geo::RunwayFrame Runway() const;
-  // Empty when valid, else a message naming the key.
+  // Empty when valid, else a message naming the key: every value within
+  // its range (limits above), names that exist, and consistency (runway
+  // length and slope, points near the origin, the stereo baseline).
   std::string Validate() const;
 };
 
