@@ -1,21 +1,30 @@
 // Tests of the calibration: linear DLTs on exact data, the degeneracy
 // diagnosis, the clock residual's derivative, recovery of a known KOKC-like
 // camera from noisy synthetic flights (with a clock offset and gross
-// outliers), the degenerate straight departure, coplanar flights, refusals,
-// and the `deptrack calibrate` command end to end.
+// outliers), a known fixed clock offset, the degenerate straight departure,
+// coplanar flights, refusals (fits far outside their priors, failed solves
+// with Ceres's reason), glog routed through spdlog, a calibration checked
+// against the site, and the `deptrack calibrate` command end to end.
 #include <fmt/format.h>
+#include <glog/logging.h>
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ringbuffer_sink.h>
+#include <spdlog/spdlog.h>
 
 #include <cmath>
 #include <cstdlib>
+#include <numbers>
 #include <random>
 #include <set>
+#include <thread>
 
 #include "deptrack/calib/calibrate.hpp"
 #include "deptrack/calib/residuals.hpp"
+#include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/calib/synthetic.hpp"
 #include "deptrack/camera/calibration_file.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/logging.hpp"
 #include "deptrack/site/site.hpp"
 #include "support/camera_harness.hpp"
 #include "support/support.hpp"
@@ -385,12 +394,16 @@ TEST(Calibrate, FindsALargeClockOffsetWithoutPriors) {
   EXPECT_NEAR(res.report.pinhole_residuals.rms_axis_px, 0.5, 0.05);
 }
 
-TEST(Calibrate, WithoutClockEstimationAnOffsetShowsInTheResiduals) {
+TEST(Calibrate, WithoutClockEstimationAnOffsetShowsInTheResidualsAndThePrior) {
+  // 0.4 s of clock error unmodelled: the residuals are worse than the
+  // 0.5 px noise, and the camera is pulled so far from its survey point
+  // that the fit is refused rather than reported as a calibration.
   SyntheticCalibrationOptions so;
   so.clock_offset_s = 0.4;
   const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), so);
   const CalibrationResult res = Calibrate(syn.input, {});
-  ASSERT_TRUE(res.ok());
+  EXPECT_FALSE(res.ok());
+  EXPECT_NE(res.report.refusal.find("σ allowed"), std::string::npos) << res.report.refusal;
   EXPECT_GT(res.report.pinhole_residuals.rms_axis_px, 0.6);  // worse than the 0.5 px noise
 }
 
@@ -549,6 +562,314 @@ TEST(CalibrationOptions, ValidateNamesTheField) {
 }
 
 // ---------------------------------------------------------------------------
+// A known, fixed clock offset
+// ---------------------------------------------------------------------------
+
+// video stamp + offset = GPS time: the truth is interpolated at stamp +
+// offset. Applied with the wrong sign the truth is misaligned by twice the
+// offset (0.8 s ≈ 50 m of flight here) and the camera moves by metres.
+TEST(Calibrate, AKnownFixedClockOffsetIsAppliedToTheTruthWithItsSign) {
+  SyntheticCalibrationOptions so;
+  so.clock_offset_s = 0.4;
+  CalibrationOptions opt;
+  opt.clock_offset_s = so.clock_offset_s;  // known, not estimated
+  opt.estimate_clock_offset = false;
+  const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), so, opt);
+  // Every control point pairs a detection with the truth at stamp + offset,
+  // where the true camera imaged it: exactly, up to the centroid noise.
+  const geo::LocalFrame frame(syn.input.frame_origin);
+  const std::vector<ControlPoint> pts = BuildControlPoints(
+      syn.input.flights, frame, opt.clock_offset_s, FromSeconds(opt.truth_max_gap_s), 0.0);
+  ASSERT_GT(pts.size(), 100u);
+  const camera::Pinhole truth_cam(syn.truth);
+  double worst_px = 0.0;
+  for (const ControlPoint& p : pts) {
+    const auto s = sim::InterpolateState(syn.trajectories[static_cast<size_t>(p.flight)],
+                                         p.t_video + FromSeconds(so.clock_offset_s));
+    // The control point's truth is the aircraft at GPS time stamp + offset
+    // (up to the 5 Hz truth's linear interpolation of a smooth path).
+    EXPECT_LT((p.p_enu_m - s.p_enu_m).norm(), 0.5) << FormatUtc(p.t_video, TimeBase::kUnixEpoch);
+    worst_px = std::max(worst_px, (*truth_cam.Project(p.p_enu_m) - p.px).norm());
+  }
+  EXPECT_LT(worst_px, 6.0 * so.pixel_sigma_px);  // noise only: no 0.8 s misalignment
+
+  const CalibrationResult res = Calibrate(syn.input, opt);
+  const CalibrationReport& r = res.report;
+  ASSERT_TRUE(res.ok()) << FormatReport(r);
+  EXPECT_FALSE(r.clock_estimated);
+  EXPECT_EQ(r.clock_offset_s, so.clock_offset_s);
+  EXPECT_EQ(res.calibration->fit.clock_offset_s, so.clock_offset_s);
+  EXPECT_EQ(r.clock_offset_sigma_s, 0.0);
+  ExpectRecovered(syn, r);
+  // Residuals are the centroid noise alone.
+  EXPECT_NEAR(r.pinhole_residuals.rms_axis_px, so.pixel_sigma_px, 0.1 * so.pixel_sigma_px);
+  EXPECT_EQ(r.n_outliers, 0);
+}
+
+// ---------------------------------------------------------------------------
+// A fit far outside its priors is refused
+// ---------------------------------------------------------------------------
+
+// The master's input with the remote camera's tracks of the same flights
+// (the synthetic trajectories do not depend on the camera).
+SyntheticCalibration MasterWithRemoteTracks(const CalibrationOptions& opt) {
+  SyntheticCalibrationOptions so;
+  SyntheticCalibration master = MakeSyntheticCalibration(Kokc(), so, opt);
+  so.camera = "remote";
+  const SyntheticCalibration remote = MakeSyntheticCalibration(Kokc(), so, opt);
+  for (size_t f = 0; f < master.input.flights.size(); ++f) {
+    master.input.flights[f].track = remote.input.flights[f].track;
+    master.input.flights[f].track.camera = "master";
+  }
+  return master;
+}
+
+TEST(Calibrate, RefusesACameraFittedFromTheOtherCamerasTracks) {
+  const CalibrationOptions opt;
+  const SyntheticCalibration syn = MasterWithRemoteTracks(opt);
+  const Eigen::Vector3d master_survey = *syn.input.priors.position_enu_m;
+  CalibrationOptions remote_opt;
+  SyntheticCalibrationOptions rso;
+  rso.camera = "remote";
+  const Eigen::Vector3d remote_survey =
+      *MakeSyntheticCalibration(Kokc(), rso, remote_opt).input.priors.position_enu_m;
+  // The two boxes are far more than the threshold apart: the case is real.
+  ASSERT_GT((remote_survey - master_survey).norm(),
+            10.0 * kMaxPriorDeviationSigma * opt.position_sigma_m);
+
+  const CalibrationResult res = Calibrate(syn.input, opt);
+  EXPECT_FALSE(res.ok()) << FormatReport(res.report);
+  EXPECT_FALSE(res.calibration.has_value());  // nothing to write
+  const std::string& why = res.report.refusal;
+  EXPECT_NE(why.find("from its surveyed position"), std::string::npos) << why;
+  EXPECT_NE(why.find(fmt::format("±{:g} m", opt.position_sigma_m)), std::string::npos) << why;
+  EXPECT_NE(why.find(fmt::format("{:g}σ allowed", kMaxPriorDeviationSigma)), std::string::npos)
+      << why;
+  EXPECT_NE(why.find("another camera's"), std::string::npos) << why;
+  EXPECT_NE(why.find("survey point"), std::string::npos) << why;
+  // The distance it names is the fitted camera's distance from the survey.
+  ASSERT_TRUE(res.report.pinhole.has_value());
+  const double d = (res.report.pinhole->position_enu_m - master_survey).norm();
+  EXPECT_GT(d, kMaxPriorDeviationSigma * opt.position_sigma_m);
+  EXPECT_NE(why.find(fmt::format("{:.2f} m", d)), std::string::npos) << why;
+  EXPECT_NE(FormatReport(res.report).find("REFUSED"), std::string::npos);
+}
+
+TEST(Calibrate, PositionPriorRefusalSitsAtTheDocumentedThreshold) {
+  // A true camera displaced from its survey point east by (threshold ∓ 3)
+  // prior σ: the data hold the fitted position near the truth (σ ≪ the
+  // prior's), so one side is accepted and the other refused.
+  const CalibrationOptions opt;
+  const double sigma = opt.position_sigma_m;
+  for (const double n_sigma : {kMaxPriorDeviationSigma - 3.0, kMaxPriorDeviationSigma + 3.0}) {
+    SyntheticCalibrationOptions so;
+    so.position_error_m = Eigen::Vector3d(n_sigma * sigma, 0.0, 0.0);
+    const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), so, opt);
+    const CalibrationResult res = Calibrate(syn.input, opt);
+    ASSERT_TRUE(res.report.pinhole.has_value()) << FormatReport(res.report);
+    const double d = (res.report.pinhole->position_enu_m - *syn.input.priors.position_enu_m).norm();
+    if (n_sigma < kMaxPriorDeviationSigma) {
+      EXPECT_TRUE(res.ok()) << n_sigma << "σ: " << res.report.refusal;
+      EXPECT_LE(d, kMaxPriorDeviationSigma * sigma);
+    } else {
+      EXPECT_FALSE(res.ok()) << n_sigma << "σ: fitted " << d << " m from the survey";
+      EXPECT_GT(d, kMaxPriorDeviationSigma * sigma);
+      EXPECT_NE(res.report.refusal.find("surveyed position"), std::string::npos)
+          << res.report.refusal;
+    }
+  }
+}
+
+TEST(Calibrate, RefusesAFocalLengthFarFromTheHardwarePrior) {
+  // The lens is not the one the site file names: 10 prior σ longer.
+  const CalibrationOptions opt;
+  SyntheticCalibrationOptions so;
+  so.focal_error_frac = 2.0 * kMaxPriorDeviationSigma * opt.focal_sigma_frac;
+  const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), so, opt);
+  const CalibrationResult res = Calibrate(syn.input, opt);
+  EXPECT_FALSE(res.ok()) << FormatReport(res.report);
+  EXPECT_NE(res.report.refusal.find("focal length"), std::string::npos) << res.report.refusal;
+  EXPECT_NE(res.report.refusal.find("focal_length_mm or pixel_pitch_um"), std::string::npos)
+      << res.report.refusal;
+  // Without the hardware prior nothing contradicts it and the fit stands.
+  CalibrationOptions free = opt;
+  free.use_hardware_prior = false;
+  const SyntheticCalibration syn_free = MakeSyntheticCalibration(Kokc(), so, free);
+  const CalibrationResult ok = Calibrate(syn_free.input, free);
+  ASSERT_TRUE(ok.ok()) << FormatReport(ok.report);
+  EXPECT_LT(std::abs(ok.report.pinhole->focal_px - syn.truth.focal_px),
+            4.0 * Sigma(ok.report, "focal_px"));
+}
+
+// ---------------------------------------------------------------------------
+// A failed optimisation says what failed; glog goes through spdlog
+// ---------------------------------------------------------------------------
+
+// The flights' truth replaced by a helix around the camera: wherever the
+// start looks, many control points are behind it and Ceres cannot evaluate
+// the residuals.
+CalibrationInput TruthAroundTheCamera() {
+  SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), {});
+  const geo::LocalFrame frame(syn.input.frame_origin);
+  const Eigen::Vector3d c = *syn.input.priors.position_enu_m;
+  for (auto& f : syn.input.flights) {
+    auto& samples = f.truth.samples;
+    const double n = static_cast<double>(samples.size());
+    for (size_t i = 0; i < samples.size(); ++i) {
+      const double a = 2.0 * std::numbers::pi * static_cast<double>(i) / n;
+      samples[i].lla = frame.LlaFromEnu(
+          c + Eigen::Vector3d(800.0 * std::sin(a), 800.0 * std::cos(a), 50.0 + 300.0 * i / n));
+    }
+  }
+  return syn.input;
+}
+
+TEST(Calibrate, AFailedFitNamesCeresTerminationAndTheLikelyCause) {
+  const CalibrationResult res = Calibrate(TruthAroundTheCamera(), {});
+  ASSERT_FALSE(res.ok());
+  const std::string& why = res.report.refusal;
+  EXPECT_NE(why.find("the pinhole fit failed: "), std::string::npos) << why;
+  // Not an empty reason: Ceres's termination type, its message, and why.
+  EXPECT_NE(why.find("Ceres terminated with FAILURE"), std::string::npos) << why;
+  EXPECT_NE(why.find("Residual and Jacobian evaluation failed"), std::string::npos) << why;
+  EXPECT_NE(why.find("behind the starting camera"), std::string::npos) << why;
+  EXPECT_NE(why.find("the start from the survey"), std::string::npos) << why;
+}
+
+TEST(Logging, GlogGoesThroughSpdlogAtMappedLevelsAndNotToStderr) {
+  auto sink = std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(1000);
+  sink->set_pattern("%l|%v");
+  auto logger = std::make_shared<spdlog::logger>("glog-test", sink);
+  logger->set_level(spdlog::level::trace);
+  const auto previous = spdlog::default_logger();
+  spdlog::set_default_logger(logger);
+  // Idempotent and safe to race.
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 4; ++i) threads.emplace_back([] { InitLogging(); });
+  for (auto& t : threads) t.join();
+  InitLogging();
+  EXPECT_TRUE(LoggingInitialised());
+  EXPECT_TRUE(google::IsGoogleLoggingInitialized());
+  EXPECT_EQ(SpdlogLevelForGlogSeverity(google::GLOG_INFO), spdlog::level::debug);
+  EXPECT_EQ(SpdlogLevelForGlogSeverity(google::GLOG_WARNING), spdlog::level::warn);
+  EXPECT_EQ(SpdlogLevelForGlogSeverity(google::GLOG_ERROR), spdlog::level::err);
+  EXPECT_EQ(SpdlogLevelForGlogSeverity(google::GLOG_FATAL), spdlog::level::critical);
+
+  ::testing::internal::CaptureStderr();
+  LOG(INFO) << "routine solver line";
+  LOG(WARNING) << "a solver warning";
+  LOG(ERROR) << "a solver error";
+  // A failed fit: Ceres's own complaints arrive through spdlog only.
+  const CalibrationResult res = Calibrate(TruthAroundTheCamera(), {});
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  EXPECT_FALSE(res.ok());
+  EXPECT_EQ(err, "");
+  const std::vector<std::string> lines = sink->last_formatted();
+  const auto has = [&](const std::string& prefix, const std::string& text) {
+    for (const auto& l : lines) {
+      if (l.rfind(prefix, 0) == 0 && l.find(text) != std::string::npos) return true;
+    }
+    return false;
+  };
+  EXPECT_TRUE(has("debug|ceres: ", "routine solver line"));
+  EXPECT_TRUE(has("warning|ceres: ", "a solver warning"));
+  EXPECT_TRUE(has("error|ceres: ", "a solver error"));
+  spdlog::set_default_logger(previous);
+}
+
+// ---------------------------------------------------------------------------
+// A calibration file against the site
+// ---------------------------------------------------------------------------
+
+camera::CameraCalibration TrueCalibration(const std::string& camera) {
+  SyntheticCalibrationOptions so;
+  so.camera = camera;
+  const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), so);
+  camera::CameraCalibration cal;
+  cal.name = camera;
+  cal.image = syn.input.image;
+  cal.frame_origin = syn.input.frame_origin;
+  cal.pinhole = syn.truth;
+  return cal;
+}
+
+std::string CheckMessage(const camera::CameraCalibration& cal, const SiteConsistencyLimits& lim) {
+  try {
+    CheckCalibrationAgainstSite(cal, "cal/master.toml", Kokc(), lim);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(SiteConsistency, AcceptsTheSitesOwnCamerasAndNamesBothFilesOtherwise) {
+  const SiteConsistencyLimits lim;
+  const std::string site_path = Kokc().source;
+  ASSERT_FALSE(site_path.empty());
+  for (const char* name : {"master", "remote"}) {
+    EXPECT_EQ(CheckMessage(TrueCalibration(name), lim), "") << name;
+  }
+  // A camera the site does not have.
+  camera::CameraCalibration cal = TrueCalibration("master");
+  cal.name = "side-left";
+  std::string m = CheckMessage(cal, lim);
+  EXPECT_NE(m.find("cal/master.toml"), std::string::npos) << m;
+  EXPECT_NE(m.find(site_path), std::string::npos) << m;
+  EXPECT_NE(m.find("'side-left'"), std::string::npos) << m;
+  // Another image size.
+  cal = TrueCalibration("master");
+  cal.image.width *= 2;
+  m = CheckMessage(cal, lim);
+  EXPECT_NE(m.find(fmt::format("{}x{}", cal.image.width, cal.image.height)), std::string::npos)
+      << m;
+  EXPECT_NE(m.find(site_path), std::string::npos) << m;
+  EXPECT_NE(m.find("cal/master.toml"), std::string::npos) << m;
+  cal.image.width /= 2;
+  cal.image.height += 1;
+  EXPECT_NE(CheckMessage(cal, lim), "");
+  // Another ENU frame (origin moved 1 m north, the models with it).
+  cal = TrueCalibration("master");
+  const geo::LocalFrame frame(cal.frame_origin);
+  cal.frame_origin = frame.LlaFromEnu({0.0, 1.0, 0.0});
+  m = CheckMessage(cal, lim);
+  EXPECT_NE(m.find("origin"), std::string::npos) << m;
+  EXPECT_NE(m.find(site_path), std::string::npos) << m;
+}
+
+TEST(SiteConsistency, ACameraCentreAwayFromItsSurveyPointIsRefusedBeyondTheLimit) {
+  const SiteConsistencyLimits lim;
+  // The remote's camera under the master's name: 145 m from the master box.
+  camera::CameraCalibration cal = TrueCalibration("remote");
+  cal.name = "master";
+  std::string m = CheckMessage(cal, lim);
+  EXPECT_NE(m.find("surveyed position"), std::string::npos) << m;
+  EXPECT_NE(m.find(Kokc().source), std::string::npos) << m;
+  EXPECT_NE(m.find("cal/master.toml"), std::string::npos) << m;
+  // Just inside and just outside the limit, along up (derived from the
+  // survey: PriorsFromSite is the surveyed position).
+  CalibrationOptions survey;
+  survey.use_hardware_prior = false;
+  const Eigen::Vector3d surveyed = *PriorsFromSite(Kokc(), "master", survey).position_enu_m;
+  cal = TrueCalibration("master");
+  for (const double f : {0.99, 1.01}) {
+    cal.pinhole->position_enu_m = surveyed + Eigen::Vector3d(0, 0, f * lim.max_position_offset_m);
+    EXPECT_EQ(CheckMessage(cal, lim).empty(), f < 1.0) << f;
+  }
+  // A DLT-only calibration is judged by the DLT's centre.
+  cal = TrueCalibration("remote");
+  cal.name = "master";
+  cal.dlt = camera::Dlt::FromPinhole(camera::Pinhole(*cal.pinhole)).matrix();
+  cal.pinhole.reset();
+  cal.preferred = camera::ModelKind::kDlt;
+  m = CheckMessage(cal, lim);
+  EXPECT_NE(m.find("DLT centre"), std::string::npos) << m;
+  cal = TrueCalibration("master");
+  cal.dlt = camera::Dlt::FromPinhole(camera::Pinhole(*cal.pinhole)).matrix();
+  cal.pinhole.reset();
+  EXPECT_EQ(CheckMessage(cal, lim), "");
+}
+
+// ---------------------------------------------------------------------------
 // The command
 // ---------------------------------------------------------------------------
 
@@ -640,6 +961,30 @@ TEST(CalibrateCommand, ImportsTheDissertationLayoutWithTimeOfDayStamps) {
   EXPECT_NE(out.find("flight0.csv:10:"), std::string::npos) << out;
   EXPECT_NE(out.find("placed on the truth's day"), std::string::npos) << out;
   EXPECT_NE(out.find("well-conditioned"), std::string::npos) << out;
+}
+
+TEST(CalibrateCommand, AFixedClockOffsetOptionIsAppliedAndWritten) {
+  const TempDir dir;
+  SyntheticCalibrationOptions so;
+  so.clock_offset_s = 0.4;
+  const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), so);
+  std::string args = "calibrate --site " + RepoPath("config/kokc_17r.toml") + " --camera master" +
+                     fmt::format(" --clock-offset {:g}", so.clock_offset_s);
+  for (size_t i = 0; i < syn.input.flights.size(); ++i) {
+    const std::string truth = (dir.path() / ("gps" + std::to_string(i) + ".csv")).string();
+    const std::string track = (dir.path() / ("master" + std::to_string(i) + ".csv")).string();
+    io::WriteTruthCsv(truth, syn.input.flights[i].truth);
+    io::WriteTrack2dCsv(track, syn.input.flights[i].track);
+    args += " --truth " + truth + " --track " + track;
+  }
+  const std::string cal_path = (dir.path() / "master.toml").string();
+  const std::string log = (dir.path() / "log.txt").string();
+  ASSERT_EQ(RunDeptrack(args + " --out " + cal_path, log), 0) << testing::ReadFile(log);
+  const camera::CameraCalibration cal = camera::LoadCalibration(cal_path);
+  ASSERT_TRUE(cal.pinhole.has_value());
+  EXPECT_EQ(cal.fit.clock_offset_s, so.clock_offset_s);
+  EXPECT_LT((cal.pinhole->position_enu_m - syn.truth.position_enu_m).norm(), 1.0);
+  EXPECT_NEAR(cal.fit.rms_px, std::sqrt(2.0) * so.pixel_sigma_px, 0.15 * so.pixel_sigma_px);
 }
 
 }  // namespace

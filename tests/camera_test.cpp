@@ -4,6 +4,7 @@
 #include "deptrack/camera/camera.hpp"
 
 #include <ceres/jet.h>
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -227,6 +228,86 @@ TEST(AttitudeTest, NearGimbalLockRoundTripsTheRotation) {
   }
 }
 
+// ------------------------------------------- first-principles camera axes
+
+// The camera's axes in ENU straight from the README's words, independent of
+// WorldFromCamera: the optical axis at azimuth `yaw` clockwise from north and
+// `pitch` above the horizon; the unrolled right axis horizontal, the unrolled
+// down axis completing x right / y down / z forward (down = forward × right);
+// roll turns the body clockwise seen from behind, so the right axis dips.
+struct Axes {
+  Eigen::Vector3d right, down, forward;
+  // camera_from_world: rows are the camera axes in ENU.
+  Eigen::Matrix3d CameraFromWorld() const {
+    Eigen::Matrix3d r;
+    r.row(0) = right.transpose();
+    r.row(1) = down.transpose();
+    r.row(2) = forward.transpose();
+    return r;
+  }
+};
+
+Axes AxesFromWords(double yaw_deg, double pitch_deg, double roll_deg) {
+  const double y = yaw_deg * std::numbers::pi / 180.0, p = pitch_deg * std::numbers::pi / 180.0,
+               r = roll_deg * std::numbers::pi / 180.0;
+  Axes a;
+  a.forward = Eigen::Vector3d(std::sin(y) * std::cos(p), std::cos(y) * std::cos(p), std::sin(p));
+  const Eigen::Vector3d right0(std::cos(y), -std::sin(y), 0.0);
+  const Eigen::Vector3d down0 = a.forward.cross(right0);
+  a.right = std::cos(r) * right0 + std::sin(r) * down0;
+  a.down = std::cos(r) * down0 - std::sin(r) * right0;
+  return a;
+}
+
+struct KnownAttitude {
+  double yaw, pitch, roll;
+};
+// KOKC-like (looking south, slightly up, small roll) and far from it.
+const KnownAttitude kKnownAttitudes[] = {
+    {183.2, 2.5, 0.7},   {176.9, -1.2, -2.3}, {10.0, -4.0, -1.5},
+    {271.5, 30.0, 12.0}, {95.0, 60.0, -40.0},
+};
+
+TEST(AttitudeTest, WorldFromCameraMatchesTheAxesInWords) {
+  for (const KnownAttitude& k : kKnownAttitudes) {
+    const Axes a = AxesFromWords(k.yaw, k.pitch, k.roll);
+    const Eigen::Matrix3d r = WorldFromCamera({k.yaw, k.pitch, k.roll});
+    EXPECT_LT((r.col(0) - a.right).norm(), 1e-14) << k.yaw << " " << k.pitch << " " << k.roll;
+    EXPECT_LT((r.col(1) - a.down).norm(), 1e-14);
+    EXPECT_LT((r.col(2) - a.forward).norm(), 1e-14);
+  }
+}
+
+TEST(PinholeTest, ProjectsAnOffAxisPointWhereItsAnglesSay) {
+  // A point seen tan α to the right of and tan β above the optical axis, at
+  // depth d: u = cx + f tan α · D, v = cy - f tan β · D with the radial
+  // factor D = 1 + k1 r² + k2 r⁴, r² = tan²α + tan²β.
+  for (const KnownAttitude& k : kKnownAttitudes) {
+    const Axes a = AxesFromWords(k.yaw, k.pitch, k.roll);
+    PinholeParams pp;
+    pp.position_enu_m = Eigen::Vector3d(72.5, -3.0, 1.5);
+    pp.attitude = {k.yaw, k.pitch, k.roll};
+    pp.focal_px = 8333.0;
+    pp.principal_point_px = Eigen::Vector2d(323.0, 236.5);
+    pp.k1 = 0.8;
+    pp.k2 = -3.0;
+    const Pinhole cam(pp);
+    const double tan_a = 0.021, tan_b = 0.013, depth = 2500.0;
+    const Eigen::Vector3d p =
+        pp.position_enu_m + depth * (a.forward + tan_a * a.right - tan_b * a.down);
+    const double r2 = tan_a * tan_a + tan_b * tan_b;
+    const double radial = 1.0 + pp.k1 * r2 + pp.k2 * r2 * r2;
+    const auto px = cam.Project(p);
+    ASSERT_TRUE(px.has_value());
+    EXPECT_NEAR(px->x(), 323.0 + 8333.0 * tan_a * radial, 1e-8);
+    EXPECT_NEAR(px->y(), 236.5 - 8333.0 * tan_b * radial, 1e-8);
+    // The linear model (what the DLT sees) is the same without D.
+    const Eigen::Vector3d h = cam.ProjectionMatrix() * p.homogeneous();
+    EXPECT_NEAR(h.x() / h.z(), 323.0 + 8333.0 * tan_a, 1e-8);
+    EXPECT_NEAR(h.y() / h.z(), 236.5 - 8333.0 * tan_b, 1e-8);
+  }
+}
+
 // ------------------------------------------------------- pinhole specifics
 
 std::array<double, 5> Intrinsics(const PinholeParams& p) {
@@ -352,6 +433,37 @@ TEST(DltTest, FromPinholeDecomposesToTheSameKRC) {
     // And back again.
     const Dlt again = Dlt::FromPinhole(Pinhole(conv.params));
     EXPECT_LT(RelErr(again.matrix(), dlt.matrix()), 1e-9);
+  }
+}
+
+TEST(DltTest, AttitudeOfAHandBuiltCameraComesBackThroughTheDecomposition) {
+  // P = s K [R | -R C] from the axes in words (not from WorldFromCamera),
+  // with a negative scale and skew-free K: ToPinhole must give back the
+  // yaw, pitch and roll the axes were built from.
+  for (const KnownAttitude& k : kKnownAttitudes) {
+    const Axes a = AxesFromWords(k.yaw, k.pitch, k.roll);
+    Eigen::Matrix3d kk = Eigen::Matrix3d::Identity();
+    kk(0, 0) = kk(1, 1) = 8330.0;
+    kk(0, 2) = 318.0;
+    kk(1, 2) = 243.0;
+    const Eigen::Vector3d c(-71.8, 2.1, 0.9);
+    const Eigen::Matrix3d r = a.CameraFromWorld();
+    Eigen::Matrix<double, 3, 4> p;
+    p.leftCols<3>() = kk * r;
+    p.col(3) = -kk * r * c;
+    const Dlt dlt(-3.7 * p);
+    const Dlt::PinholeConversion conv = dlt.ToPinhole();
+    const std::string what = fmt::format("yaw {} pitch {} roll {}", k.yaw, k.pitch, k.roll);
+    EXPECT_NEAR(conv.params.attitude.yaw_deg, k.yaw, 1e-9) << what;
+    EXPECT_NEAR(conv.params.attitude.pitch_deg, k.pitch, 1e-9) << what;
+    EXPECT_NEAR(conv.params.attitude.roll_deg, k.roll, 1e-9) << what;
+    EXPECT_LT((conv.params.position_enu_m - c).norm(), 1e-7) << what;
+    EXPECT_NEAR(conv.params.focal_px, 8330.0, 1e-6) << what;
+    // The converted pinhole looks along the same axis: a point on it lands
+    // on the principal point.
+    const auto px = Pinhole(conv.params).Project(c + 3000.0 * a.forward);
+    ASSERT_TRUE(px.has_value()) << what;
+    EXPECT_LT((*px - Eigen::Vector2d(318.0, 243.0)).norm(), 1e-6) << what;
   }
 }
 

@@ -439,6 +439,85 @@ TEST(Kalman, ProcessNoiseIsTheIntegralOfTheDrivingNoise) {
   }
 }
 
+// --- The innovation gate ----------------------------------------------------------
+
+// A pixel innovation along `dir` whose squared Mahalanobis distance under S
+// is exactly d2.
+Eigen::Vector2d InnovationAt(const Eigen::Matrix2d& s, Eigen::Vector2d dir, double d2) {
+  dir.normalize();
+  return dir * std::sqrt(d2 / dir.dot(s.ldlt().solve(dir)));
+}
+
+TEST(Kalman, UpdateGatesOnTheMahalanobisDistanceOfTheInnovation) {
+  // State (x, y), H = I, P and R unequal and not diagonal-equal, so that a
+  // gate on |ν|², on νᵀ(HPHᵀ)⁻¹ν, νᵀR⁻¹ν or νᵀSν differs from νᵀS⁻¹ν.
+  Eigen::MatrixXd p0(2, 2), r(2, 2), jac = Eigen::MatrixXd::Identity(2, 2);
+  p0 << 4.0, 1.0, 1.0, 2.0;
+  r << 0.5, 0.0, 0.0, 1.5;
+  const Eigen::Matrix2d s = jac * p0 * jac.transpose() + r;
+  const Eigen::VectorXd x0 = Eigen::Vector2d(10.0, -3.0);
+  const Eigen::VectorXd h = x0;  // linear measurement of the state
+  const double gate = FilterOptions{}.gate_chi2;
+  for (const Eigen::Vector2d& dir : {Eigen::Vector2d(1, 0), Eigen::Vector2d(0.3, -1)}) {
+    for (const double f : {1.0 - 1e-6, 1.0 + 1e-6}) {
+      const Eigen::Vector2d nu = InnovationAt(s, dir, f * gate);
+      Eigen::VectorXd x = x0;
+      Eigen::MatrixXd p = p0;
+      const double d2 = kalman::Update(x, p, h + nu, h, jac, r, gate);
+      EXPECT_NEAR(d2, f * gate, 1e-9 * gate);
+      if (f < 1.0) {
+        // Accepted: the Kalman step x + P Hᵀ S⁻¹ ν.
+        const Eigen::Vector2d expect = x0 + p0 * s.inverse() * nu;
+        EXPECT_LT((x - expect).norm(), 1e-9) << f;
+      } else {
+        EXPECT_EQ(x, x0) << f;  // rejected: untouched
+        EXPECT_EQ(p, p0) << f;
+      }
+    }
+  }
+  // Exactly on the gate is not beyond it: accepted (S = I, ν = (2, 0)).
+  Eigen::MatrixXd half = 0.5 * Eigen::MatrixXd::Identity(2, 2);
+  Eigen::VectorXd x = Eigen::Vector2d(0, 0);
+  Eigen::MatrixXd p = half;
+  EXPECT_EQ(kalman::Update(x, p, Eigen::Vector2d(2, 0), Eigen::Vector2d(0, 0), jac, half, 4.0),
+            4.0);
+  EXPECT_NE(x, Eigen::VectorXd(Eigen::Vector2d(0, 0)));
+}
+
+TEST(Fusion, GateAcceptsJustInsideAndRejectsJustOutsideTheChiSquareThreshold) {
+  const KokcRun& run = SharedRun();
+  const auto cams = run.ptrs();
+  const std::vector<PixelMeasurement> ms = run.Measurements();
+  const FilterOptions opts;
+  StereoFilter f(cams, run.names, opts);
+  // Up to an accepted measurement, so the current state is at its stamp.
+  size_t k = 0;
+  while (k < ms.size() && !(f.Add(ms[k++]) == Outcome::kAccepted && k > 300)) {
+  }
+  ASSERT_LT(k, ms.size());
+  ASSERT_TRUE(f.Current().has_value());
+  ASSERT_EQ(f.Current()->t, ms[k - 1].t);
+  // A measurement from the camera that did not give the last one, at the
+  // same instant: no prediction, so the innovation covariance is
+  // J P Jᵀ + σ² I at the current state.
+  const FusedState cur = *f.Current();
+  const int cam = ms[k - 1].camera == 0 ? 1 : 0;
+  const Eigen::Vector2d h = *cams[cam]->Project(cur.p_enu_m);
+  const Eigen::Matrix<double, 2, 3> j = cams[cam]->ProjectionJacobian(cur.p_enu_m);
+  const Eigen::Matrix2d s =
+      j * cur.p_cov_m2 * j.transpose() + kSigmaPx * kSigmaPx * Eigen::Matrix2d::Identity();
+  for (const Eigen::Vector2d& dir : {Eigen::Vector2d(1, 0), Eigen::Vector2d(-0.4, 1)}) {
+    for (const double frac : {1.0 - 1e-4, 1.0 + 1e-4}) {
+      StereoFilter g = f;
+      PixelMeasurement m{cur.t, cam, h + InnovationAt(s, dir, frac * opts.gate_chi2), kSigmaPx, -1};
+      const Outcome o = g.Add(m);
+      EXPECT_EQ(o, frac < 1.0 ? Outcome::kAccepted : Outcome::kGated)
+          << "d² = " << frac << " × gate, direction " << dir.transpose();
+      EXPECT_EQ(g.stats().gated, f.stats().gated + (frac < 1.0 ? 0 : 1));
+    }
+  }
+}
+
 // --- Output ------------------------------------------------------------------
 
 std::vector<std::string> SplitCsv(const std::string& line) {

@@ -226,6 +226,49 @@ Lla FromDer(const Lla& der, double az_deg, double along_m, double right_m, doubl
   return p;
 }
 
+TEST(ObliqueRunway, AlongCrossAndBearingOfARunwayThatIsNotNorthSouth) {
+  // KOKC 17R runs exactly north-south, where swapping or mirroring the
+  // components of the along and right vectors goes unseen. A runway on a
+  // bearing of 47.3°, built with GeographicLib's geodesic: 3 km from its
+  // start to its DER, then points beyond the DER to the right and left.
+  const auto& g = GeographicLib::Geodesic::WGS84();
+  const Lla start{35.2, -97.4, 380.0};
+  Lla der;
+  double az_der = 0.0;
+  g.Direct(start.lat_deg, start.lon_deg, 47.3, 3000.0, der.lat_deg, der.lon_deg, az_der);
+  der.h_ellipsoid_m = 376.0;
+  const LocalFrame frame(start);
+  const RunwayFrame runway(frame, start, der);
+  EXPECT_NEAR(runway.departure_bearing_deg(), az_der, 1e-4);
+  // Distances in the DER's tangent plane at its height h: the geodesic's
+  // (at the ellipsoid) times (R(az) + h) / R(az), with Euler's radius of
+  // curvature 1/R(az) = cos²az/M + sin²az/N.
+  const GeographicLib::Ellipsoid ell(GeographicLib::Constants::WGS84_a(),
+                                     GeographicLib::Constants::WGS84_f());
+  const double m = ell.MeridionalCurvatureRadius(der.lat_deg);
+  const double n = ell.TransverseCurvatureRadius(der.lat_deg);
+  const auto scale = [&](double az_deg) {
+    const double c = std::cos(az_deg * kDeg), sn = std::sin(az_deg * kDeg);
+    const double r = 1.0 / (c * c / m + sn * sn / n);
+    return (r + der.h_ellipsoid_m) / r;
+  };
+  EXPECT_NEAR(runway.length_m(), 3000.0 * scale(az_der), 0.01);
+  for (const double right : {150.0, -150.0}) {
+    const Lla p = FromDer(der, az_der, 800.0, right, 45.0);
+    const RunwayCoords r = runway.FromEnu(frame.EnuFromLla(p));
+    EXPECT_NEAR(r.along_m, 800.0 * scale(az_der), 0.01) << right;
+    EXPECT_NEAR(r.cross_m, right * scale(az_der + 90.0), 0.01) << right;
+    EXPECT_NEAR(r.height_m, 45.0, 1e-6) << right;
+  }
+  // Right of a north-east departure is south-east of the centreline.
+  const Eigen::Vector3d right = runway.right_unit_enu();
+  EXPECT_GT(right.x(), 0.0);
+  EXPECT_LT(right.y(), 0.0);
+  EXPECT_NEAR(right.dot(runway.along_unit_enu()), 0.0, 1e-9);
+  // Right is along turned 90° clockwise seen from above.
+  EXPECT_NEAR(runway.along_unit_enu().cross(right).z(), -1.0, 1e-9);
+}
+
 class KokcRunway : public ::testing::Test {
  protected:
   // 17R: start at the 17R threshold, depart south over the 35L end.

@@ -1,5 +1,6 @@
 // The pipeline's bounded SPSC queue: both overflow policies, with a real
-// producer thread and a real consumer thread.
+// producer thread and a real consumer thread, and deterministically in one
+// thread (exactly which items survive the drop-oldest policy).
 #include "deptrack/pipeline/queue.hpp"
 
 #include <gtest/gtest.h>
@@ -83,6 +84,80 @@ TEST(BoundedQueue, DropOldestWithAConsumerThatKeepsUpDropsNothing) {
   consumer.join();
   EXPECT_EQ(q.counters().dropped, 0);
   EXPECT_EQ(q.counters().popped, 500);
+}
+
+// Drains everything the consumer is handed now (single thread: the queue
+// is SPSC, one thread may play both roles when they never wait on each
+// other). Stops before the end marker would block.
+std::vector<int> PopN(BoundedQueue<int>& q, int n) {
+  std::vector<int> got;
+  for (int i = 0; i < n; ++i) {
+    auto v = q.Pop();
+    if (!v) break;
+    got.push_back(*v);
+  }
+  return got;
+}
+
+TEST(BoundedQueue, DropOldestSurvivorsAreExactlyTheNewestCapacityItems) {
+  // Capacity 3: the buffer holds 2 × 3 = 6. Deterministic, one thread.
+  constexpr std::size_t kCap = 3;
+  BoundedQueue<int> q(kCap, OverflowPolicy::kDropOldest);
+  // 0..5 fill the buffer; 6 and 7 find it full and are dropped on push.
+  for (int i = 0; i < 8; ++i) EXPECT_EQ(q.Push(i), i < static_cast<int>(2 * kCap)) << i;
+  EXPECT_EQ(q.size_approx(), 2 * kCap);
+  EXPECT_EQ(q.counters().dropped, 2);
+  EXPECT_EQ(q.counters().high_water, 2 * kCap);
+  // The consumer finds 6 > 3 queued: it discards the oldest (0, 1, 2) until
+  // 3 remain, and is handed 3.
+  EXPECT_EQ(PopN(q, 1), std::vector<int>({3}));
+  EXPECT_EQ(q.counters().dropped, 2 + 3);
+  EXPECT_EQ(q.size_approx(), kCap - 1);
+  // 4 and 5 are still queued; 8, 9, 10, 11 fit (6 in all), 12 does not.
+  for (int i = 8; i <= 12; ++i) EXPECT_EQ(q.Push(i), i <= 11) << i;
+  // 4, 5, 8 are the oldest of 6: discarded; 9 is handed out, then 10, 11
+  // with no more skipping (no more than the capacity queued).
+  EXPECT_EQ(PopN(q, 3), std::vector<int>({9, 10, 11}));
+  EXPECT_EQ(q.size_approx(), 0u);
+  // With the end marker exactly the capacity is queued: nothing is skipped
+  // (the marker counts: see DropOldestNeverDropsTheEndMarker).
+  for (int i = 20; i < 20 + static_cast<int>(kCap) - 1; ++i) EXPECT_TRUE(q.Push(i));
+  q.Close();
+  std::vector<int> rest;
+  while (auto v = q.Pop()) rest.push_back(*v);
+  EXPECT_EQ(rest, std::vector<int>({20, 21}));
+  const QueueCounters c = q.counters();
+  EXPECT_EQ(c.pushed, 8 + 5 + 2);
+  EXPECT_EQ(c.popped, 1 + 3 + 2);
+  EXPECT_EQ(c.dropped, 2 + 3 + 1 + 3);
+  EXPECT_EQ(c.pushed, c.popped + c.dropped);
+  EXPECT_FALSE(q.Pop().has_value());
+}
+
+TEST(BoundedQueue, DropOldestNeverDropsTheEndMarker) {
+  // The end arrives while more than the capacity is queued: the consumer
+  // skips the oldest, is handed the newest, and then learns of the end.
+  BoundedQueue<int> q(2, OverflowPolicy::kDropOldest);
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(q.Push(i));
+  q.Close();  // 0, 1, 2, end: 4 slots, the buffer's size
+  std::vector<int> got;
+  while (auto v = q.Pop()) got.push_back(*v);
+  EXPECT_EQ(got, std::vector<int>({2}));
+  EXPECT_EQ(q.counters().dropped, 2);
+  EXPECT_EQ(q.counters().popped, 1);
+}
+
+TEST(BoundedQueue, BlockKeepsEverythingInOrderWithoutAConsumerThread) {
+  BoundedQueue<int> q(3, OverflowPolicy::kBlock);
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(q.Push(i));
+  EXPECT_EQ(q.size_approx(), 3u);  // the capacity, not twice it
+  EXPECT_EQ(PopN(q, 2), std::vector<int>({0, 1}));
+  EXPECT_TRUE(q.Push(3));
+  q.Close();  // room for the end marker: 2, 3, end
+  std::vector<int> rest;
+  while (auto v = q.Pop()) rest.push_back(*v);
+  EXPECT_EQ(rest, std::vector<int>({2, 3}));
+  EXPECT_EQ(q.counters().dropped, 0);
 }
 
 TEST(BoundedQueue, PopForTellsATimeoutFromTheEnd) {

@@ -196,6 +196,47 @@ TEST(Optimal, NeverWorseThanLinearInReprojectionError) {
   }
 }
 
+TEST(Optimal, MinimisesTheInverseVarianceWeightedCostWithUnequalSigmas) {
+  // One sharp camera (0.2 px) and one blurred (3 px), both measurements
+  // noisy: the optimum of Σ|r_i|²/σ_i² has zero gradient Σ J_iᵀ r_i / σ_i²
+  // and a cost no lower anywhere nearby. A 1/σ (or unweighted) solver lands
+  // elsewhere: there the σ²-weighted gradient does not vanish.
+  for (uint64_t seed = 300; seed < 310; ++seed) {
+    const Rig rig = RandomRig(seed, 2);
+    std::mt19937_64 rng(seed);
+    const Eigen::Vector3d truth = RandomPointNearAim(rig, rng);
+    std::vector<View> views = Views(rig, truth);
+    const double sig[2] = {0.2, 3.0};
+    std::normal_distribution<double> n(0.0, 1.0);
+    for (size_t i = 0; i < 2; ++i) {
+      views[i].sigma_px = sig[i];
+      views[i].px += sig[i] * Eigen::Vector2d(n(rng), n(rng));
+    }
+    const Estimate e = Triangulate(views, Method::kOptimal);
+    ASSERT_NE(e.status, Status::kDegenerate) << seed;
+    Eigen::Vector3d grad = Eigen::Vector3d::Zero();
+    double scale = 0.0;  // the size of the individual terms
+    for (const View& v : views) {
+      const Eigen::Vector2d r = v.px - *v.camera->Project(e.p_enu_m);
+      const Eigen::Vector3d term =
+          v.camera->ProjectionJacobian(e.p_enu_m).transpose() * r / (v.sigma_px * v.sigma_px);
+      grad += term;
+      scale += term.norm();
+    }
+    EXPECT_LT(grad.norm(), 1e-6 * scale) << "seed " << seed;
+    // A minimum: every small step raises the weighted cost.
+    const double c0 = WeightedCost(views, e.p_enu_m);
+    const Eigen::Matrix3d cov = e.covariance_enu_m2;
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    for (int a = 0; a < 3; ++a) {
+      const Eigen::Vector3d step =
+          0.1 * std::sqrt(eig.eigenvalues()(a)) * eig.eigenvectors().col(a);
+      EXPECT_GT(WeightedCost(views, e.p_enu_m + step), c0) << seed << " axis " << a;
+      EXPECT_GT(WeightedCost(views, e.p_enu_m - step), c0) << seed << " axis " << a;
+    }
+  }
+}
+
 TEST(Optimal, CovarianceMatchesMonteCarloScatter) {
   constexpr int kTrials = 2000;
   constexpr double kSigmaPx = 0.5;

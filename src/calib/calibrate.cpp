@@ -112,13 +112,19 @@ std::vector<int> Evenly(size_t n, size_t k) {
   return out;
 }
 
+// A starting camera and where it came from (for the failure message).
+struct Start {
+  PinholeState state;
+  std::string name;
+};
+
 // Starting cameras: from the survey and the hardware (rotation by Wahba),
 // and from the linear DLT when the data determine it.
-std::vector<PinholeState> StartingCameras(const std::vector<Eigen::Vector3d>& p_enu,
-                                          const std::vector<Eigen::Vector2d>& px,
-                                          const EffectivePriors& pri, bool dlt_determined,
-                                          const camera::ImageSize& image, double offset_s) {
-  std::vector<PinholeState> out;
+std::vector<Start> StartingCameras(const std::vector<Eigen::Vector3d>& p_enu,
+                                   const std::vector<Eigen::Vector2d>& px,
+                                   const EffectivePriors& pri, bool dlt_determined,
+                                   const camera::ImageSize& image, double offset_s) {
+  std::vector<Start> out;
   if (pri.position_enu_m && pri.focal_px) {
     const Eigen::Vector2d pp = pri.principal_point_px.value_or(
         Eigen::Vector2d(0.5 * (image.width - 1), 0.5 * (image.height - 1)));
@@ -129,7 +135,7 @@ std::vector<PinholeState> StartingCameras(const std::vector<Eigen::Vector3d>& p_
     s.center = {pri.position_enu_m->x(), pri.position_enu_m->y(), pri.position_enu_m->z()};
     s.intrinsics = {*pri.focal_px, pp.x(), pp.y(), 0.0, 0.0};
     s.offset_s = offset_s;
-    out.push_back(s);
+    out.push_back({s, "the start from the survey and the hardware"});
   }
   if (dlt_determined && p_enu.size() >= 6) {
     try {
@@ -140,13 +146,75 @@ std::vector<PinholeState> StartingCameras(const std::vector<Eigen::Vector3d>& p_
       for (const auto& x : p_enu) in_front += cam.Project(x).has_value() ? 1 : 0;
       if (p.focal_px > 0 && std::isfinite(p.focal_px) &&
           in_front * 2 > static_cast<int>(p_enu.size())) {
-        out.push_back(PinholeState::FromParams(p, offset_s));
+        out.push_back({PinholeState::FromParams(p, offset_s), "the start from the linear DLT"});
       }
     } catch (const std::exception&) {
       // The DLT cannot be normalised or decomposed: no start from it.
     }
   }
   return out;
+}
+
+// "the pinhole fit failed: <what Ceres said about each start>".
+std::string FitFailure(const std::vector<std::string>& failures) {
+  std::string s = "the pinhole fit failed";
+  if (failures.empty()) return s + " (no starting camera gave a usable solution)";
+  s += ": ";
+  for (size_t i = 0; i < failures.size(); ++i) s += (i ? "; " : "") + failures[i];
+  return s;
+}
+
+// A fitted pinhole further than kMaxPriorDeviationSigma prior σ from a
+// prior: the reason in words, or "" when every prior agrees.
+std::string PriorDeviation(const camera::PinholeParams& p, const EffectivePriors& pri,
+                           const std::string& camera) {
+  const double k = kMaxPriorDeviationSigma;
+  std::vector<std::string> why;
+  if (pri.position_enu_m) {
+    const double d = (p.position_enu_m - *pri.position_enu_m).norm();
+    if (d > k * pri.position_sigma_m) {
+      why.push_back(fmt::format(
+          "the fitted position of camera '{}' lies {:.2f} m from its surveyed position (the "
+          "survey prior is ±{:g} m per axis: {:.1f}σ, more than the {:g}σ allowed); the tracks "
+          "are probably another camera's, or the site's survey point or mount height for '{}' is "
+          "wrong",
+          camera, d, pri.position_sigma_m, d / pri.position_sigma_m, k, camera));
+    }
+  }
+  if (pri.focal_px) {
+    const double d = std::abs(p.focal_px - *pri.focal_px);
+    if (d > k * pri.focal_sigma_px) {
+      why.push_back(fmt::format(
+          "the fitted focal length {:.1f} px is {:.1f} px from the nominal {:.1f} px (the "
+          "hardware prior is ±{:.1f} px: {:.1f}σ, more than the {:g}σ allowed); the site's "
+          "focal_length_mm or pixel_pitch_um for '{}' is probably wrong, or the tracks are "
+          "another camera's",
+          p.focal_px, d, *pri.focal_px, pri.focal_sigma_px, d / pri.focal_sigma_px, k, camera));
+    }
+  }
+  if (pri.principal_point_px) {
+    const double d = (p.principal_point_px - *pri.principal_point_px).norm();
+    if (d > k * pri.principal_point_sigma_px) {
+      why.push_back(fmt::format(
+          "the fitted principal point ({:.1f}, {:.1f}) px is {:.1f} px from the image centre "
+          "(the hardware prior is ±{:g} px per axis: {:.1f}σ, more than the {:g}σ allowed); the "
+          "site's image size for '{}' is probably wrong, or the tracks are another camera's",
+          p.principal_point_px.x(), p.principal_point_px.y(), d, pri.principal_point_sigma_px,
+          d / pri.principal_point_sigma_px, k, camera));
+    }
+  }
+  if (pri.distortion_sigma) {
+    const double d = std::max(std::abs(p.k1), std::abs(p.k2));
+    if (d > k * *pri.distortion_sigma) {
+      why.push_back(fmt::format(
+          "the fitted distortion (k1 {:.3g}, k2 {:.3g}) is more than {:g}σ from the hardware "
+          "prior k1 = k2 = 0 ± {:g}; the model is being bent to fit data it cannot explain",
+          p.k1, p.k2, k, *pri.distortion_sigma));
+    }
+  }
+  std::string s;
+  for (size_t i = 0; i < why.size(); ++i) s += (i ? "; and " : "") + why[i];
+  return s;
 }
 
 std::vector<OutlierRecord> WorstOutliers(const std::vector<Flight>& flights,
@@ -437,7 +505,8 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
       // not degenerate here, or there are priors).
       const auto starts = StartingCameras(p3, p2, pri, true, in.image, d);
       if (starts.empty()) continue;
-      const PinholeFitOutput fit = internal::FitPinhole(sub_data, all_sub, starts.front(), scfg);
+      const PinholeFitOutput fit =
+          internal::FitPinhole(sub_data, all_sub, starts.front().state, scfg);
       if (fit.usable && fit.cost < best_cost) {
         best_cost = fit.cost;
         offset = d;
@@ -475,11 +544,13 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   std::iota(all.begin(), all.end(), 0);
   PinholeFitOutput best;
   best.cost = std::numeric_limits<double>::infinity();
+  std::vector<std::string> failures;
   for (const auto& s : starts) {
-    PinholeFitOutput fit = internal::FitPinhole(data, all, s, cfg);
+    PinholeFitOutput fit = internal::FitPinhole(data, all, s.state, cfg);
+    if (!fit.usable) failures.push_back(s.name + ": " + fit.message);
     if (fit.usable && fit.cost < best.cost) best = fit;
   }
-  if (!best.usable) return Refuse(result, "the pinhole fit failed: " + best.message);
+  if (!best.usable) return Refuse(result, FitFailure(failures));
 
   // 4. Outliers: flag |r| > k σ_MAD, refit without them, until stable.
   PinholeState state = best.state;
@@ -491,7 +562,10 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
     if (opt.pixel_sigma_px <= 0) cfg.sigma_px = std::max(1e-3, flags.sigma_robust_px);
     if (same || static_cast<int>(flags.use.size()) < opt.min_points) break;
     const PinholeFitOutput fit = internal::FitPinhole(data, flags.use, state, cfg);
-    if (!fit.usable) return Refuse(result, "the pinhole fit failed: " + fit.message);
+    if (!fit.usable) {
+      return Refuse(result,
+                    FitFailure({fmt::format("outlier round {}: {}", round + 1, fit.message)}));
+    }
     state = fit.state;
   }
   rep.n_used = static_cast<int>(flags.use.size());
@@ -506,7 +580,7 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   // 5. Final fit with the covariance.
   cfg.compute_covariance = true;
   const PinholeFitOutput fin = internal::FitPinhole(data, flags.use, state, cfg);
-  if (!fin.usable) return Refuse(result, "the pinhole fit failed: " + fin.message);
+  if (!fin.usable) return Refuse(result, FitFailure({"the final fit: " + fin.message}));
   state = fin.state;
   const auto res = internal::PinholeResiduals(data, state, est_clock);
   rep.worst_outliers = WorstOutliers(in.flights, pts, res, flags.inlier, opt.report_worst);
@@ -514,6 +588,11 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   rep.pinhole = state.ToParams();
   rep.clock_offset_s = state.offset_s;
   rep.clock_estimated = est_clock;
+  // 5b. A camera far outside its priors is not a calibration of that camera.
+  if (const std::string why = PriorDeviation(*rep.pinhole, pri, in.camera); !why.empty()) {
+    rep.action = "refused: the fit contradicts the priors";
+    return Refuse(result, why);
+  }
   if (!fin.covariance_ok) {
     return Refuse(result, ToString(dg.verdict) + " — refused: " + fin.message +
                               (pri.any() ? ", even with the priors" : ", and there are no priors"));

@@ -1,6 +1,7 @@
 // Ceres refinement of the pinhole and of the DLT, and their covariances.
 #include <ceres/ceres.h>
 #include <ceres/manifold.h>
+#include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>
@@ -81,6 +82,25 @@ ceres::Solver::Options SolverOptions(int max_iterations) {
   o.logging_type = ceres::SILENT;
   o.minimizer_progress_to_stdout = false;
   return o;
+}
+
+// What a failed solve says: Ceres's termination type and message, the
+// iterations and costs, and (when given) how many of the control points were
+// behind the starting camera, the usual cause of a failed evaluation.
+std::string DescribeFailure(const ceres::Solver::Summary& s, int n_residuals, int n_behind) {
+  std::string m = fmt::format(
+      "Ceres terminated with {} after {} iteration(s), cost {:.6g} -> {:.6g} over {} "
+      "residual block(s): \"{}\"",
+      ceres::TerminationTypeToString(s.termination_type), s.iterations.size(), s.initial_cost,
+      s.final_cost, n_residuals, s.message);
+  if (!std::isfinite(s.final_cost)) m += "; the final cost is not finite";
+  if (n_behind > 0) {
+    m += fmt::format(
+        "; {} of the control points are behind the starting camera (the tracks do not belong "
+        "to this camera's view, or the start is far from the truth)",
+        n_behind);
+  }
+  return m;
 }
 
 bool Usable(const ceres::Solver::Summary& s) {
@@ -182,12 +202,24 @@ PinholeFitOutput FitPinhole(const FitData& data, const std::vector<int>& use,
     st.offset_s = std::clamp(st.offset_s, config.offset_lo_s, config.offset_hi_s);
   }
 
+  // Points behind the starting camera cannot be evaluated (the residual
+  // says so and Ceres fails): counted for the failure message.
+  int n_behind = 0;
+  for (int i : use) {
+    double uv[2];
+    const auto& p = pts[static_cast<size_t>(i)].p_enu_m;
+    if (!camera::ProjectPinholeT(st.aa.data(), st.center.data(), st.intrinsics.data(), p.data(),
+                                 uv)) {
+      ++n_behind;
+    }
+  }
+
   ceres::Solver::Summary summary;
   ceres::Solve(SolverOptions(config.max_iterations), &problem, &summary);
   out.cost = summary.final_cost;
   out.usable = Usable(summary) && std::isfinite(summary.final_cost);
   if (!out.usable) {
-    out.message = summary.message;
+    out.message = DescribeFailure(summary, problem.NumResidualBlocks(), n_behind);
     return out;
   }
   if (!config.compute_covariance) return out;
@@ -280,7 +312,7 @@ DltFitOutput FitDlt(const std::vector<Eigen::Vector3d>& p_enu_m,
     ceres::Solver::Summary summary;
     ceres::Solve(SolverOptions(max_iterations), &problem, &summary);
     out.usable = Usable(summary) && std::isfinite(summary.final_cost);
-    if (!out.usable) out.message = summary.message;
+    if (!out.usable) out.message = DescribeFailure(summary, problem.NumResidualBlocks(), 0);
   } else {
     out.usable = true;
   }

@@ -287,6 +287,16 @@ struct OutlierRecord {
 
 enum class Status { kOk, kRefused };
 
+// A fit that lands further than this many prior σ from one of its priors is
+// refused, not reported as a calibration: from the surveyed position
+// (Euclidean distance over the per-axis σ, CameraPriors::position_sigma_m),
+// from the nominal focal length (over focal_sigma_px), from the image centre
+// (principal point, over principal_point_sigma_px) or from k1 = k2 = 0 (over
+// distortion_sigma). A Gaussian prior puts a 3-D position beyond 5σ with
+// probability ~1e-5: such a fit is the wrong camera's tracks, a wrong survey
+// point or wrong lens data, not noise. Only priors in use are checked.
+inline constexpr double kMaxPriorDeviationSigma = 5.0;
+
 // Everything the calibration of one camera found. Thread-compatible value.
 struct CalibrationReport {
   std::string camera;
@@ -335,8 +345,10 @@ struct CalibrationResult {
 };
 
 // Calibrates one camera. Bad data (too few points, degenerate geometry
-// without the priors it needs, rank-deficient covariance, absurd residual)
-// gives a refused report with the reason, not an exception. Throws
+// without the priors it needs, a solver failure (the reason carries Ceres's
+// termination type and message), rank-deficient covariance, absurd residual,
+// a fit more than kMaxPriorDeviationSigma from a prior) gives a refused
+// report with the reason, not an exception. Throws
 // ConfigError when options.Validate() fails.
 CalibrationResult Calibrate(const CalibrationInput& input, const CalibrationOptions& options);
 
