@@ -12,6 +12,10 @@ endif()
 option(DEPTRACK_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(DEPTRACK_BUILD_TESTS "Build the unit tests" ON)
 option(DEPTRACK_BUILD_BENCH "Build the benchmarks" ON)
+# libFuzzer targets (fuzz/): needs clang (CC=clang CXX=clang++); tools/fuzz.sh
+# configures build-fuzz with it. The library is then built with
+# -fsanitize=fuzzer-no-link,address,undefined.
+option(DEPTRACK_FUZZ "Build the libFuzzer targets in fuzz/ (clang only)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)  # Debian ships FindGeographicLib here
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -23,6 +27,8 @@ find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil)
 find_path(READERWRITERQUEUE_INCLUDE_DIR readerwriterqueue/readerwritercircularbuffer.h REQUIRED)
 
 # Warnings are errors on our code only; third-party headers come in as SYSTEM.
@@ -30,6 +36,19 @@ set(DEPTRACK_WARNINGS -Wall -Wextra -Werror -Wshadow -Wnon-virtual-dtor -Wpedant
 if(DEPTRACK_SANITIZE)
   set(DEPTRACK_SAN_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_compile_options(${DEPTRACK_SAN_FLAGS})
+  add_link_options(${DEPTRACK_SAN_FLAGS})
+endif()
+
+if(DEPTRACK_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "DEPTRACK_FUZZ needs clang: configure with CC=clang CXX=clang++")
+  endif()
+  # Not -Werror here: clang's warning set differs from g++'s, which is the
+  # compiler the warnings are kept clean for.
+  set(DEPTRACK_WARNINGS -Wall -Wextra)
+  set(DEPTRACK_SAN_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=undefined
+                         -fno-omit-frame-pointer)
+  add_compile_options(-fsanitize=fuzzer-no-link ${DEPTRACK_SAN_FLAGS})
   add_link_options(${DEPTRACK_SAN_FLAGS})
 endif()
 
@@ -44,7 +63,7 @@ target_compile_definitions(deptrack_lib PUBLIC DEPTRACK_VERSION="${PROJECT_VERSI
                                                DEPTRACK_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(deptrack_lib PUBLIC Eigen3::Eigen Ceres::ceres ${GeographicLib_LIBRARIES}
                                           spdlog::spdlog fmt::fmt tomlplusplus::tomlplusplus
-                                          ${OpenCV_LIBS} Threads::Threads)
+                                          ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBAV)
 target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS}
                                                       ${OpenCV_INCLUDE_DIRS}
                                                       ${READERWRITERQUEUE_INCLUDE_DIR})
@@ -62,4 +81,7 @@ if(DEPTRACK_BUILD_TESTS)
 endif()
 if(DEPTRACK_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(DEPTRACK_FUZZ)
+  add_subdirectory(fuzz)
 endif()

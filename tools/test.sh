@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.."
 bash tools/setup.sh
 
 echo "== clang-format check"
-mapfile -t sources < <(git ls-files 'src/*.cpp' 'src/*.hpp' 'include/*.hpp' 'tests/*.cpp' 'tests/*.hpp' 'bench/*.cpp')
+mapfile -t sources < <(git ls-files 'src/*.cpp' 'src/*.hpp' 'include/*.hpp' 'tests/*.cpp' 'tests/*.hpp' 'bench/*.cpp' 'fuzz/*.cpp' 'fuzz/*.hpp')
 if ! clang-format --dry-run --Werror "${sources[@]}"; then
   echo "clang-format: the files above need 'clang-format -i'" >&2
   exit 1

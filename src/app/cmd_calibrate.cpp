@@ -2,12 +2,14 @@
 // file's survey and hardware priors; print the report; write the
 // calibration file. Exit 65 when the data cannot determine the camera.
 #include <fmt/core.h>
+#include <spdlog/spdlog.h>
 
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "app/checks.hpp"
 #include "app/command.hpp"
 #include "deptrack/calib/calibrate.hpp"
 #include "deptrack/camera/calibration_file.hpp"
@@ -59,6 +61,15 @@ int RunCalibrate(CalibrateArgs a, const CLI::App& sub) {
     throw ConfigError("calibrate: " + problem);
   }
   if (a.print_options) fmt::print("# effective calibration options\n{}\n", a.options.Describe());
+  if (!a.out.empty()) {
+    std::vector<files::NamedPath> inputs;
+    AddPaths(inputs, "--site", {a.site_path});
+    AddPaths(inputs, "--truth", a.truth);
+    AddPaths(inputs, "--track", a.track);
+    AddPaths(inputs, "--dissertation-csv", a.dissertation);
+    files::RefuseOutputsOverInputs(inputs, {{"--out", a.out}});
+    files::EnsureWritableDirectory(files::ParentDirectory(a.out), "--out");
+  }
 
   const site::Site site = site::LoadSite(a.site_path);
   std::optional<double> geoid = a.geoid_separation_m;
@@ -72,7 +83,11 @@ int RunCalibrate(CalibrateArgs a, const CLI::App& sub) {
       calib::MakeCalibrationInput(site, a.camera, std::move(flights), files, a.options);
   const calib::CalibrationResult result = calib::Calibrate(input, a.options);
   fmt::print("{}", calib::FormatReport(result.report));
-  if (!result.ok()) return kExitDataErr;
+  if (!result.ok()) {
+    spdlog::error("camera {} was not calibrated: {}", a.camera,
+                  result.report.refusal.empty() ? "see the report above" : result.report.refusal);
+    return kExitDataErr;
+  }
   if (!a.out.empty()) {
     camera::SaveCalibration(a.out, *result.calibration);
     fmt::print("wrote {}\n", a.out);
@@ -93,32 +108,42 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--dissertation-csv", a->dissertation,
                      "Dissertation two-camera CSV of a flight (pairs with a --truth)");
       sub.add_option("--geoid-separation", a->geoid_separation_m,
-                     "Geoid separation N, metres, for MSL truth heights (default: the site's)");
+                     "Geoid separation N, metres, for MSL truth heights (default: the site's)")
+          ->check(checks::Real(-site::limits::kMaxGeoidSeparationM,
+                               site::limits::kMaxGeoidSeparationM, "m"));
       sub.add_option("--method", o.method, "ceres | dissertation")->capture_default_str();
       sub.add_flag("--estimate-clock-offset", o.estimate_clock_offset,
                    "Estimate the video-to-GPS clock offset");
       sub.add_option("--clock-offset", o.clock_offset_s,
                      "Clock offset, s (video + offset = GPS); the search centre when estimated")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(-86400, 86400, "s"));
       sub.add_option("--clock-search", o.clock_search_s, "Clock search range ±, s")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 60, true, false}, "s"));
       sub.add_flag("--no-position-prior", a->no_position_prior, "Do not use the surveyed position");
       sub.add_flag("--no-hardware-prior", a->no_hardware_prior,
                    "Do not use the nominal focal length, image centre and k = 0");
       sub.add_option("--position-sigma", o.position_sigma_m, "σ of the surveyed position, m")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 1000, true, false}, "m"));
       sub.add_option("--focal-sigma-frac", o.focal_sigma_frac, "σ of the focal length / nominal")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 1, true, false}));
       sub.add_option("--pp-sigma", o.principal_point_sigma_px, "σ of the principal point, px")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 10000, true, false}, "px"));
       sub.add_option("--robust", a->robust, "Robust loss: huber | cauchy | none")
           ->capture_default_str();
       sub.add_option("--robust-scale", o.robust_scale_px, "Robust loss scale, px")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 1000, true, false}, "px"));
       sub.add_option("--outlier-k", o.outlier_k, "Outlier threshold, in robust σ")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(1, 100));
       sub.add_option("--pixel-sigma", o.pixel_sigma_px, "Pixel noise σ, px (0 = estimate)")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(0, 100, "px"));
       sub.add_option("--out", a->out, "Calibration file to write (TOML)");
       sub.add_flag("--print-options", a->print_options, "Print the effective options");
       const CLI::App* self = &sub;

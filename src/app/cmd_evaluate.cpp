@@ -6,6 +6,7 @@
 
 #include <limits>
 
+#include "app/checks.hpp"
 #include "app/command.hpp"
 #include "deptrack/analysis/evaluate.hpp"
 #include "deptrack/analysis/tracking.hpp"
@@ -81,7 +82,14 @@ int Run(const Options& o) {
         "in every camera):\n{}",
         o.tracking.min_area_px, analysis::FormatTracking(te));
   }
-  return ev.n_points > 0 ? kExitOk : kExitDataErr;
+  if (ev.n_points == 0) {
+    spdlog::error(
+        "{}: no 3-D point could be compared with the truth in {} (no common time, or "
+        "every point beyond --max-range)",
+        o.points, o.truth);
+    return kExitDataErr;
+  }
+  return kExitOk;
 }
 
 const bool kRegistered = RegisterCommand(
@@ -97,7 +105,8 @@ const bool kRegistered = RegisterCommand(
           ->check(CLI::ExistingFile);
       sub.add_option("--max-range", o->max_range_m,
                      "leave out points whose true horizontal range from the origin exceeds "
-                     "this, metres");
+                     "this, metres")
+          ->check(checks::Real({0, 1e6, true, false}, "m"));
       sub.add_flag("--include-monocular", o->include_monocular,
                    "also evaluate fused states only one camera supported (range from the "
                    "motion model)");
@@ -107,10 +116,12 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--min-area", o->tracking.min_area_px,
                      "continuity counts frames where the aircraft covers at least this many "
                      "pixels in every camera")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(0, 16384.0 * 16384.0, "px"));
       sub.add_option("--match-px", o->tracking.match_px,
                      "a detection this close to the true position is correct, pixels")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 16384, true, false}, "px"));
       return [o] { return Run(*o); };
     });
 

@@ -5,6 +5,7 @@
 #include <memory>
 #include <vector>
 
+#include "app/checks.hpp"
 #include "app/command.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/site/site.hpp"
@@ -62,13 +63,18 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--site", o->site_path, "Site file (TOML), e.g. config/kokc_17r.toml")
           ->required();
       sub.add_option("--origin", o->origin, "Survey point to use as ENU origin instead of [site]");
-      auto* lla =
+      auto* lla = checks::Elements(
           sub.add_option("--lla", o->lla, "Convert LAT,LON,H (degrees; H in --unit/--datum)")
               ->delimiter(',')
-              ->expected(3);
-      auto* enu = sub.add_option("--enu", o->enu, "Convert E,N,U (metres about the origin)")
-                      ->delimiter(',')
-                      ->expected(3);
+              ->expected(3),
+          {{"latitude", {-90, 90}, "degrees"},
+           {"longitude", {-180, 180}, "degrees"},
+           {"height", {-10000, 100000}, "(in --unit)"}});
+      auto* enu = checks::Elements(
+          sub.add_option("--enu", o->enu, "Convert E,N,U (metres about the origin)")
+              ->delimiter(',')
+              ->expected(3),
+          {{"east", {-1e6, 1e6}, "m"}, {"north", {-1e6, 1e6}, "m"}, {"up", {-10000, 100000}, "m"}});
       auto* unit = sub.add_option("--unit", o->unit, "Height unit of --lla / output: ft or m");
       auto* datum = sub.add_option("--datum", o->datum, "Height datum: ellipsoid or msl");
       lla->excludes(enu);

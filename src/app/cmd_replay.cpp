@@ -7,9 +7,12 @@
 
 #include <cstdio>
 
+#include "app/checks.hpp"
 #include "app/command.hpp"
+#include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/pipeline/replay.hpp"
+#include "deptrack/video/stamps.hpp"
 
 namespace deptrack::app {
 namespace {
@@ -47,13 +50,28 @@ void PrintProgress(const pipeline::Progress& p) {
 
 int Run(const Options& o) {
   pipeline::ReplayOptions ro;
+  std::vector<files::NamedPath> inputs;
+  AddPaths(inputs, "--calib", o.calibs);
+  AddPaths(inputs, "--site", {o.site});
+  AddPaths(inputs, "--tracker-config", {o.tracker_config});
   for (const std::string& spec : o.videos) {
     auto [name, path] = SplitNamePath(spec, "--video");
+    inputs.push_back({"--video", path});
+    inputs.push_back({"--video sidecar", video::StampsPathFor(path)});
     ro.videos.push_back({std::move(name), std::move(path), ""});
   }
+  // Before any work: the outputs must not replace an input, and the folder
+  // must be writable (not discovered after the whole recording).
+  std::vector<files::NamedPath> outputs;
+  for (const std::string& f : pipeline::ReplayOutputFiles(o.out, ro))
+    outputs.push_back({"--out", f});
+  files::RefuseOutputsOverInputs(inputs, outputs);
+  files::EnsureWritableDirectory(o.out, "--out");
   std::vector<camera::CameraCalibration> cals;
   for (const std::string& path : o.calibs) cals.push_back(camera::LoadCalibration(path));
   const site::Site site = site::LoadSite(o.site);
+  for (size_t i = 0; i < cals.size(); ++i)
+    calib::CheckCalibrationAgainstSite(cals[i], o.calibs[i], site);
   if (!o.tracker_config.empty()) ro.tracker = track::LoadTrackerOptions(o.tracker_config);
   ro.plane = video::ParsePlane(o.plane, "--plane");
   ro.runway_start_region = !o.configured_start_region;
@@ -93,9 +111,11 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--plane", o->plane, "Image plane the tracker uses: green, red, blue, gray")
           ->capture_default_str();
       sub.add_option("--pixel-sigma", o->pixel_sigma_px, "Centroid noise σ, pixels")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 100, true, false}, "px"));
       sub.add_option("--queue-capacity", o->queue_capacity, "Frames queued per camera")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Integer(1, 4096, "frames"));
       sub.add_option("--out", o->out, "Output directory")->capture_default_str();
       sub.add_flag("--realtime", o->realtime, "Pace the videos to their stamps");
       sub.add_flag("--progress", o->progress, "Show a progress bar (default: on a terminal)");

@@ -3,7 +3,9 @@
 // for a site, so everything downstream can be run and measured without data.
 #include <fmt/core.h>
 
+#include "app/checks.hpp"
 #include "app/command.hpp"
+#include "deptrack/core/files.hpp"
 #include "deptrack/sim/scenario.hpp"
 
 namespace deptrack::app {
@@ -18,6 +20,7 @@ struct Options {
 };
 
 int Run(const Options& o) {
+  files::EnsureWritableDirectory(o.out, "--out");
   const auto site = site::LoadSite(o.site);
   const auto scenario = sim::MakeScenario(site, o.scenario);
   const auto files = sim::WriteScenario(o.out, scenario, site);
@@ -60,17 +63,23 @@ const bool kRegistered = RegisterCommand(
           ->capture_default_str()
           ->check(CLI::ExistingFile);
       sub.add_option("--out", o->out, "output directory")->capture_default_str();
-      sub.add_option("--seed", o->scenario.seed, "random seed")->capture_default_str();
+      sub.add_option("--seed", o->scenario.seed, "random seed")
+          ->capture_default_str()
+          ->check(checks::Integer(0, static_cast<long long>(sim::kMaxSeed)));
       sub.add_option("--pixel-sigma", o->scenario.pixel_sigma_px, "centroid noise, pixels")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(0, 100, "px"));
       sub.add_option("--clock-offset", o->scenario.clock_offset_s,
                      "camera clock behind GPS, seconds")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(-sim::kMaxClockOffsetS, sim::kMaxClockOffsetS, "s"));
       sub.add_option("--frame-rate", o->scenario.frame_rate_hz, "camera frame rate, Hz")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(sim::kMinRateHz, sim::kMaxRateHz, "Hz"));
       sub.add_option("--outliers", o->scenario.outlier_fraction,
                      "fraction of detections with a gross error")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 0.5, false, true}));
       sub.add_option("--departure", o->scenario.departure,
                      "validation departure: default (737), seneca, turn (747 turning), hard "
                      "(737 with clouds, illumination step, birds, shake, a second aircraft, "
@@ -88,7 +97,7 @@ const bool kRegistered = RegisterCommand(
                      "render at most this many seconds from brake release (0 = until the "
                      "aircraft is 8 km away)")
           ->capture_default_str()
-          ->check(CLI::NonNegativeNumber);
+          ->check(checks::Real(0, sim::kMaxVideoSeconds, "s"));
       return [o] { return Run(*o); };
     });
 

@@ -4,7 +4,9 @@
 
 #include <memory>
 
+#include "app/checks.hpp"
 #include "app/command.hpp"
+#include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/triangulate/job.hpp"
 
@@ -24,6 +26,13 @@ struct Options {
 };
 
 int Run(const Options& o) {
+  std::vector<files::NamedPath> inputs;
+  AddPaths(inputs, "--calib", o.calibs);
+  AddPaths(inputs, "--track", o.tracks, true);
+  AddPaths(inputs, "--dissertation-csv", {o.dissertation_csv});
+  AddPaths(inputs, "--site", {o.site});
+  files::RefuseOutputsOverInputs(inputs, {{"--out", o.out}});
+  files::EnsureWritableDirectory(files::ParentDirectory(o.out), "--out");
   std::vector<camera::CameraCalibration> cals;
   for (const std::string& path : o.calibs) cals.push_back(camera::LoadCalibration(path));
   std::vector<io::Track2d> tracks;
@@ -49,6 +58,8 @@ int Run(const Options& o) {
   jo.pairing.max_gap = FromSeconds(o.max_gap_s);
   jo.apply_clock_offsets = !o.ignore_clock_offset;
   const site::Site site = site::LoadSite(o.site);
+  for (size_t i = 0; i < cals.size(); ++i)
+    calib::CheckCalibrationAgainstSite(cals[i], o.calibs[i], site);
   const triangulate::JobResult res = triangulate::RunJob(cals, tracks, site, jo);
   for (const std::string& w : res.warnings) spdlog::warn("{}", w);
   triangulate::WritePointsCsv(o.out, res.rows, res.paired.base, site.Frame(), site.Runway());
@@ -68,9 +79,11 @@ const bool kRegistered = RegisterCommand(
           ->capture_default_str();
       sub.add_option("--method", o->method, "optimal, linear or midpoint")->capture_default_str();
       sub.add_option("--pixel-sigma", o->pixel_sigma_px, "Centroid noise σ, pixels")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real({0, 100, true, false}, "px"));
       sub.add_option("--max-gap", o->max_gap_s, "Longest interpolation bracket, seconds")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(checks::Real(0, 60, "s"));
       sub.add_option("--out", o->out, "Output point CSV")->required();
       sub.add_flag("--ignore-clock-offset", o->ignore_clock_offset,
                    "Do not shift the stamps by the calibrations' clock offsets");

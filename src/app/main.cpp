@@ -11,6 +11,7 @@
 
 #include "app/command.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/logging.hpp"
 
 namespace deptrack::app {
 namespace {
@@ -24,6 +25,31 @@ std::map<std::string, Entry>& Registry() {
 }
 }  // namespace
 
+// One line for a command-line error, naming the offending word: an unknown
+// command, an unknown option, or an option whose value is refused.
+std::string UsageMessage(const CLI::ParseError& e, int argc, char** argv) {
+  std::string first;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--log-level") {
+      ++i;
+      continue;
+    }
+    if (arg.rfind("--log-level=", 0) == 0) continue;
+    first = arg;
+    break;
+  }
+  if (!first.empty() && first[0] != '-' && Registry().count(first) == 0) {
+    std::string names;
+    for (const auto& [name, entry] : Registry()) names += (names.empty() ? "" : ", ") + name;
+    return "unknown command '" + first + "' (commands: " + names + ")";
+  }
+  std::string what = e.what();
+  if (what.empty()) what = e.get_name();
+  return "usage error: " + what + " (see 'deptrack " +
+         (first.empty() || first[0] == '-' ? std::string() : first + " ") + "--help')";
+}
+
 bool RegisterCommand(const std::string& name, const std::string& description, CommandSetup setup) {
   Registry()[name] = Entry{description, std::move(setup)};
   return true;
@@ -32,6 +58,7 @@ bool RegisterCommand(const std::string& name, const std::string& description, Co
 
 int main(int argc, char** argv) {
   using namespace deptrack::app;
+  deptrack::InitLogging(argv[0]);
   CLI::App app{"deptrack " DEPTRACK_VERSION
                ": 3-D tracking of departing aircraft with fixed runway cameras"};
   app.require_subcommand(1);
@@ -48,7 +75,10 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version are "errors" with exit code 0: CLI11 prints them.
+    if (e.get_exit_code() == 0) return app.exit(e);
+    std::cerr << "deptrack: " << UsageMessage(e, argc, argv) << "\n";
+    return kExitUsage;
   }
   // Logs go to stderr so that stdout carries only the command's output.
   spdlog::set_default_logger(spdlog::stderr_color_mt("deptrack"));
@@ -66,6 +96,9 @@ int main(int argc, char** argv) {
       return kExitDataErr;
     } catch (const std::exception& e) {
       spdlog::error("{}", e.what());
+      return kExitFailure;
+    } catch (...) {
+      spdlog::error("{}: failed with an unknown error", sub->get_name());
       return kExitFailure;
     }
   }
