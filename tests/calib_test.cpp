@@ -879,10 +879,11 @@ int RunDeptrack(const std::string& args, const std::string& out_path) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-TEST(CalibrateCommand, FitsFromFilesWritesTheCalibrationAndRefusesAStraightFlight) {
-  const TempDir dir;
-  const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), {});
-  std::string args = "calibrate --site " + RepoPath("config/kokc_17r.toml") + " --camera master";
+// Writes each synthetic flight's truth and master track as CSV files in
+// `dir` (gps<i>.csv, master<i>.csv); returns the matching --truth/--track
+// arguments.
+std::string WriteFlightFiles(const SyntheticCalibration& syn, const TempDir& dir) {
+  std::string args;
   for (size_t i = 0; i < syn.input.flights.size(); ++i) {
     const std::string truth = (dir.path() / ("gps" + std::to_string(i) + ".csv")).string();
     const std::string track = (dir.path() / ("master" + std::to_string(i) + ".csv")).string();
@@ -890,6 +891,14 @@ TEST(CalibrateCommand, FitsFromFilesWritesTheCalibrationAndRefusesAStraightFligh
     io::WriteTrack2dCsv(track, syn.input.flights[i].track);
     args += " --truth " + truth + " --track " + track;
   }
+  return args;
+}
+
+TEST(CalibrateCommand, FitsFromFilesWritesTheCalibrationAndRefusesAStraightFlight) {
+  const TempDir dir;
+  const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), {});
+  std::string args = "calibrate --site " + RepoPath("config/kokc_17r.toml") + " --camera master";
+  args += WriteFlightFiles(syn, dir);
   // A damaged line: reported with file and line, the rest used.
   {
     const std::string track0 = (dir.path() / "master0.csv").string();
@@ -970,13 +979,7 @@ TEST(CalibrateCommand, AFixedClockOffsetOptionIsAppliedAndWritten) {
   const SyntheticCalibration syn = MakeSyntheticCalibration(Kokc(), so);
   std::string args = "calibrate --site " + RepoPath("config/kokc_17r.toml") + " --camera master" +
                      fmt::format(" --clock-offset {:g}", so.clock_offset_s);
-  for (size_t i = 0; i < syn.input.flights.size(); ++i) {
-    const std::string truth = (dir.path() / ("gps" + std::to_string(i) + ".csv")).string();
-    const std::string track = (dir.path() / ("master" + std::to_string(i) + ".csv")).string();
-    io::WriteTruthCsv(truth, syn.input.flights[i].truth);
-    io::WriteTrack2dCsv(track, syn.input.flights[i].track);
-    args += " --truth " + truth + " --track " + track;
-  }
+  args += WriteFlightFiles(syn, dir);
   const std::string cal_path = (dir.path() / "master.toml").string();
   const std::string log = (dir.path() / "log.txt").string();
   ASSERT_EQ(RunDeptrack(args + " --out " + cal_path, log), 0) << testing::ReadFile(log);

@@ -31,6 +31,22 @@ for t in "${targets[@]}"; do
   fi
 done
 
+# The project's packages, then clang and libFuzzer (Debian's clang 14), which
+# only fuzzing needs, so tools/setup.sh does not install them for everyone.
+bash tools/setup.sh
+fuzz_packages=(clang libfuzzer-14-dev)
+missing=()
+for p in "${fuzz_packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -q
+  $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
 build=${FUZZ_BUILD_DIR:-build-fuzz}
 echo "== build ($build, clang, -fsanitize=fuzzer,address,undefined)"
 CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

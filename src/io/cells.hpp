@@ -42,7 +42,9 @@ inline std::optional<double> Number(const std::vector<std::string_view>& cells, 
     return std::nullopt;
   }
   if (*v < lo || *v > hi) {
-    const std::string u = unit.empty() ? std::string() : " " + std::string(unit);
+    // fmt rather than operator+ on strings: GCC 12 at -O3 warns falsely
+    // (-Wrestrict) on `" " + std::string(...)`.
+    const std::string u = unit.empty() ? std::string() : fmt::format(" {}", unit);
     *error = fmt::format("{}: {}{} is outside the plausible range [{:g}, {:g}]{}",
                          ColumnName(col, name), cell, u, lo, hi, u);
     return std::nullopt;
