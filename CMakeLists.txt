@@ -33,6 +33,11 @@ find_path(READERWRITERQUEUE_INCLUDE_DIR readerwriterqueue/readerwritercircularbu
 
 # Warnings are errors on our code only; third-party headers come in as SYSTEM.
 set(DEPTRACK_WARNINGS -Wall -Wextra -Werror -Wshadow -Wnon-virtual-dtor -Wpedantic)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 at -O3 warns falsely about std::string's operator+ (GCC PR 105651:
+  # "-Wrestrict" on memcpy inside basic_string::_M_replace); fixed in GCC 13.
+  list(APPEND DEPTRACK_WARNINGS -Wno-restrict)
+endif()
 if(DEPTRACK_SANITIZE)
   set(DEPTRACK_SAN_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_compile_options(${DEPTRACK_SAN_FLAGS})
