@@ -159,9 +159,10 @@ AtomicFile::~AtomicFile() {
   if (!committed_ && !temp_path_.empty()) ::unlink(temp_path_.c_str());
 }
 
-void AtomicFile::Commit() {
+void AtomicFile::Commit() { CommitText(buffer_.view()); }
+
+void AtomicFile::CommitText(std::string_view text) {
   if (committed_) return;
-  const std::string text = buffer_.str();
   const int fd = ::open(temp_path_.c_str(), O_WRONLY | O_APPEND | O_CLOEXEC);
   const auto fail = [&](const char* step) {
     const std::string reason = Errno();
@@ -196,8 +197,7 @@ void AtomicFile::Commit() {
 
 void WriteFileAtomically(const std::string& path, std::string_view content) {
   AtomicFile file(path);
-  file.out() << content;
-  file.Commit();
+  file.CommitText(content);  // straight from the caller's text, not copied into out()
 }
 
 void RefuseOutputsOverInputs(const std::vector<NamedPath>& inputs,

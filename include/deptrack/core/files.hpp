@@ -66,6 +66,8 @@ class AtomicFile {
   // any failure (the temporary file is then removed, the final name is left
   // as it was).
   void Commit();
+  // Commit() with `text` instead of what out() holds (which is then unused).
+  void CommitText(std::string_view text);
 
  private:
   std::string path_;
