@@ -12,7 +12,7 @@ packages=(
   libspdlog-dev libfmt-dev libcurl4-openssl-dev libv4l-dev
   libtomlplusplus-dev libcli11-dev libreaderwriterqueue-dev
   libzip-dev libsqlite3-dev libsystemd-dev
-  libavformat-dev libavcodec-dev libavutil-dev
+  libavformat-dev libavcodec-dev libavutil-dev libswscale-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
   # video encode/decode for simulation and replay

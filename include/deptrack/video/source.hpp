@@ -42,14 +42,33 @@ cv::Mat ExtractPlane(const cv::Mat& image, Plane plane);
 struct VideoFileOptions {
   Plane plane = Plane::kGreen;
   std::string stamps_path;  // empty: the video's sidecar, <video>.stamps.csv
+  // libavcodec decoding threads per file; 0 chooses (DecoderThreads).
+  int decoder_threads = 0;
 };
 
+// The decoder threads a file source uses for `requested` (0: one on a
+// machine with fewer than 8 cores, where replay's other decoders and
+// trackers already fill the cores; else 2). At most 16.
+int DecoderThreads(int requested);
+
 // A recorded video file (anything FFmpeg decodes: MJPEG AVI, H.264 MP4, ...)
-// with its per-frame UTC stamps from the sidecar. Throws InputError naming
-// the file when the video is missing, cannot be decoded or has no frames,
-// when the sidecar is missing or malformed, or when its number of stamps
-// differs from the number of frames the container reports (more or fewer;
-// the message names both files and both counts).
+// with its per-frame UTC stamps from the sidecar, decoded by libavcodec
+// straight to the tracker's plane: kGray is the decoded luma plane itself
+// (brought to full range 0..255 when the video is limited-range), the colour
+// planes are computed from the Y, Cb, Cr planes (BT.601, or BT.709 when the
+// stream says so; each chroma sample used for the pixels it covers, as
+// libswscale's unscaled converters do). Formats that are not 8-bit planar
+// YUV go through libswscale (planar GBR). Each frame's plane is a CV_8UC1
+// Mat of its own (the tracker keeps earlier frames).
+//
+// Throws InputError naming the file when the video is missing, cannot be
+// decoded or has no frames, when the sidecar is missing or malformed, or
+// when its number of stamps differs from the number of frames the container
+// reports (more or fewer; the message names both files and both counts).
+// Next() throws InputError naming the file and the frame when the data
+// breaks while playing (a packet the decoder refuses, a read error, fewer
+// frames than expected: "truncated or corrupt"), or a frame has another
+// size than the first.
 std::unique_ptr<FrameSource> OpenVideoFile(const std::string& path,
                                            const VideoFileOptions& options = {});
 
