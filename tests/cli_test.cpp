@@ -3,14 +3,17 @@
 // range (README "Valid ranges") with a usage error (exit 2) naming the
 // option, the value and, for lists, the element, before anything runs.
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <string>
 
+#include "deptrack/io/tracks.hpp"
 #include "support/support.hpp"
 
 namespace deptrack {
@@ -129,6 +132,84 @@ TEST(CliRanges, OtherCommandsCheckTheirNumbers) {
                 {"--geoid-separation"});
   ExpectRefused("calibrate --site " + site + " --camera master --position-sigma inf",
                 {"--position-sigma"});
+}
+
+TEST(CliCombined, RowRateAndColumnsAreChecked) {
+  const std::string site = Site();
+  ExpectRefused("calibrate --site " + site + " --camera master --row-rate 1e9",
+                {"--row-rate", "1e9", "rows/s"});
+  ExpectRefused("calibrate --site " + site + " --camera master --row-rate nan", {"--row-rate"});
+  ExpectRefused("calibrate --site " + site + " --camera master --columns utc,bogus",
+                {"--columns", "unknown name 'bogus'"});
+  ExpectRefused("triangulate --calib a.toml --out p.csv --row-rate -1", {"--row-rate", "-1"});
+  ExpectRefused("triangulate --calib a.toml --out p.csv --columns utc,utc", {"--columns"});
+}
+
+// Pixel of `track` at time t, linearly interpolated between detections at
+// most 0.1 s apart; nullopt when there is none.
+std::optional<Eigen::Vector3d> PixelAt(const io::Track2d& track, TimeNs t) {
+  const auto& o = track.obs;
+  for (size_t i = 1; i < o.size(); ++i) {
+    if (o[i - 1].t <= t && t <= o[i].t && o[i].t - o[i - 1].t <= kNsPerSecond / 10 &&
+        o[i - 1].state == io::DetectionState::kDetected &&
+        o[i].state == io::DetectionState::kDetected) {
+      const double w =
+          static_cast<double>(t - o[i - 1].t) / static_cast<double>(o[i].t - o[i - 1].t);
+      const Eigen::Vector3d a(o[i - 1].px.x(), o[i - 1].px.y(), o[i - 1].area_px);
+      const Eigen::Vector3d b(o[i].px.x(), o[i].px.y(), o[i].area_px);
+      return a + w * (b - a);
+    }
+  }
+  return std::nullopt;
+}
+
+TEST(CliCombined, CalibrateUsesEveryRowOfAnAppendixC1File) {
+  // A simulated calibration flight rewritten in Appendix C1's layout: one row
+  // per 5 Hz GPS sample with whole-second stamps (five rows share a stamp).
+  const testing::TempDir dir;
+  const std::string sim = (dir.path() / "sim").string();
+  ASSERT_EQ(RunDeptrack("simulate --site " + Site() + " --out " + sim).exit_code, 0);
+  const auto truth = io::ReadTruthCsv(sim + "/calib1_truth.csv", std::nullopt).value;
+  const auto master = io::ReadTrack2dCsv(sim + "/calib1_master.csv", "master").value;
+  const auto remote = io::ReadTrack2dCsv(sim + "/calib1_remote.csv", "remote").value;
+  const std::string c1 = (dir.path() / "c1.csv").string();
+  int rows = 0;
+  {
+    std::ofstream out(c1);
+    for (const auto& s : truth.samples) {
+      const auto m = PixelAt(master, s.t), r = PixelAt(remote, s.t);
+      if (!m) continue;  // a master calibration: rows the master sees
+      const Eigen::Vector3d rr = r.value_or(Eigen::Vector3d(320, 240, 0));
+      const Eigen::Vector3d p = geo::EcefFromLla(s.lla);
+      const std::string stamp = FormatUtc(s.t / kNsPerSecond * kNsPerSecond, TimeBase::kUnixEpoch);
+      out << fmt::format("{:.3f},{:.3f},{:.1f},{:.3f},{:.3f},{:.1f},{},{:.3f},{:.3f},{:.3f}\n",
+                         rr.x(), rr.y(), rr.z(), m->x(), m->y(), m->z(), stamp.substr(11, 8), p.x(),
+                         p.y(), p.z());
+      ++rows;
+    }
+  }
+  ASSERT_GT(rows, 100);
+  const std::string base = "calibrate --site " + Site() + " --camera master --combined " + c1 +
+                           " --estimate-clock-offset";
+  const CommandRun spread = RunDeptrack(base + " --row-rate 5");
+  ASSERT_EQ(spread.exit_code, 0) << spread.output;
+  EXPECT_NE(spread.output.find(fmt::format("{}: {} data rows, {} used (0 rejected), {} master "
+                                           "detections",
+                                           c1, rows, rows, rows)),
+            std::string::npos)
+      << spread.output;
+  EXPECT_NE(spread.output.find("repeated stamps at 5 rows/s over"), std::string::npos)
+      << spread.output;
+  // Without the row rate only one row per second is used, and each
+  // dropped row says what to do.
+  const CommandRun dropped = RunDeptrack(base);
+  EXPECT_NE(dropped.output.find("give --row-rate"), std::string::npos) << dropped.output;
+  EXPECT_EQ(dropped.output.find(fmt::format("{} used", rows)), std::string::npos) << dropped.output;
+  // The camera must be one of the file's.
+  const CommandRun wrong = RunDeptrack("calibrate --site " + Site() + " --camera side --combined " +
+                                       c1 + " --row-rate 5");
+  EXPECT_EQ(wrong.exit_code, 65) << wrong.output;
+  EXPECT_NE(wrong.output.find("not \"side\""), std::string::npos) << wrong.output;
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 // Tests of time parsing and the track / truth CSV readers: formats, round
 // trips and every kind of bad input named in the issue.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <limits>
@@ -9,6 +10,7 @@
 
 #include "deptrack/analysis/evaluate.hpp"
 #include "deptrack/core/time.hpp"
+#include "deptrack/io/dissertation_csv.hpp"
 #include "deptrack/io/tracks.hpp"
 #include "support/support.hpp"
 
@@ -501,6 +503,201 @@ TEST(PointsCsv, TextEntryPointWithBomAndEnuRanges) {
       << r.rejected[1].str();
   EXPECT_NE(r.rejected[2].str().find("points.csv:5: column 6 (sigma_n_m)"), std::string::npos)
       << r.rejected[2].str();
+}
+
+// --- The dissertation's Appendix C1 calibration-flight layout -------------
+
+// One C1 row: remote x, y, area, master x, y, area, UTC, ECEF x, y, z of a
+// point a little above KOKC's runway (`up` metres higher per row).
+std::string C1Row(double master_x, const std::string& utc, double up) {
+  const Eigen::Vector3d p = geo::EcefFromLla({35.40, -97.6057, 400.0 + up});
+  return fmt::format("320,240,0,{},200.5,50,{},{:.3f},{:.3f},{:.3f}\n", master_x, utc, p.x(), p.y(),
+                     p.z());
+}
+
+constexpr TimeNs kT13 = (11 * 3600 + 29 * 60 + 13) * kNsPerSecond;  // 11:29:13
+
+TEST(CombinedCsv, AppendixC1RepeatedStampsAreSpreadAtTheRowRate) {
+  // Five rows per second under a whole-second stamp; 11:29:14 has 4 rows
+  // (logger jitter), 11:29:15 has 6 (one too many), 11:29:16 is missing,
+  // 11:29:17 has 3 (begins a run after the gap), and one time cell is a
+  // spreadsheet day fraction.
+  std::string text;
+  int n = 0;
+  auto add = [&](const std::string& utc, int count) {
+    for (int j = 0; j < count; ++j, ++n) text += C1Row(300 + n, utc, n);
+  };
+  add("11:29:13", 5);                     // lines 1-5
+  add("11:29:14", 4);                     // lines 6-9
+  add("11:29:15", 6);                     // lines 10-15
+  add("11:29:17", 3);                     // lines 16-18
+  text += C1Row(400, "0.478622685", 99);  // line 19
+  io::CombinedOptions options;
+  options.row_rate = 5;
+  const auto r = io::ParseCombinedCsv(text, "c1.csv", options);
+  const auto& master = r.value.tracks.master.obs;
+  const auto& truth = r.value.truth.samples;
+  EXPECT_EQ(r.value.data_rows, 19);
+  ASSERT_EQ(master.size(), 17u);  // 18 good rows, one of 11:29:15's six does not fit
+  ASSERT_EQ(truth.size(), 17u);
+  EXPECT_EQ(r.value.tracks.master.base, TimeBase::kTimeOfDay);
+  EXPECT_EQ(r.value.truth.base, TimeBase::kTimeOfDay);
+  // Row j of a stamp -> stamp + j * 0.2 s, pixels and truth alike.
+  for (int j = 0; j < 5; ++j) {
+    EXPECT_EQ(master[j].t, kT13 + j * 200'000'000) << j;
+    EXPECT_EQ(truth[j].t, master[j].t);
+    EXPECT_DOUBLE_EQ(master[j].px.x(), 300 + j);
+  }
+  EXPECT_EQ(master[5].t, kT13 + kNsPerSecond);                     // 11:29:14, start-aligned
+  EXPECT_EQ(master[8].t, kT13 + kNsPerSecond + 600'000'000);       // its 4th row
+  EXPECT_EQ(master[13].t, kT13 + 2 * kNsPerSecond + 800'000'000);  // 11:29:15's 5th row
+  // 11:29:17 begins a run with 3 rows: aligned to the end of its second.
+  EXPECT_EQ(master[14].t, kT13 + 4 * kNsPerSecond + 400'000'000);
+  EXPECT_EQ(master[16].t, kT13 + 4 * kNsPerSecond + 800'000'000);
+  EXPECT_DOUBLE_EQ(master[16].px.x(), 317);
+  // The truth of a row is that row's position.
+  EXPECT_NEAR(truth[16].lla.h_ellipsoid_m, 417.0, 1e-3);
+  EXPECT_NEAR(truth[16].lla.lat_deg, 35.40, 1e-8);
+  // The remote's (320, 240, 0) is "no detection".
+  ASSERT_EQ(r.value.tracks.remote.obs.size(), 17u);
+  EXPECT_EQ(r.value.tracks.remote.obs[0].state, io::DetectionState::kNone);
+  EXPECT_EQ(master[0].state, io::DetectionState::kDetected);
+
+  ASSERT_EQ(r.rejected.size(), 2u);
+  std::vector<std::string> msgs;
+  for (const auto& d : r.rejected) msgs.push_back(d.str());
+  EXPECT_NE(msgs[0].find("c1.csv:19: column 7 (utc)"), std::string::npos) << msgs[0];
+  EXPECT_NE(msgs[0].find("day fraction (≈11:29:1"), std::string::npos) << msgs[0];
+  EXPECT_NE(msgs[1].find("c1.csv:15: row 6 of 6 stamped 11:29:15"), std::string::npos) << msgs[1];
+  EXPECT_NE(msgs[1].find("holds 5 rows"), std::string::npos) << msgs[1];
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_NE(r.warnings[0].find("c1.csv: spread 17 repeated stamps at 5 rows/s over 4 seconds"),
+            std::string::npos)
+      << r.warnings[0];
+  EXPECT_NE(r.warnings[0].find("1 seconds with fewer rows that begin a run"), std::string::npos)
+      << r.warnings[0];
+  EXPECT_NE(r.warnings[0].find("1 other seconds had fewer than 5 rows"), std::string::npos)
+      << r.warnings[0];
+  EXPECT_NE(r.warnings[0].find("1 rows did not fit"), std::string::npos) << r.warnings[0];
+}
+
+TEST(CombinedCsv, WithoutRowRateRepeatsAreDuplicatesAndTheMessageSuggestsIt) {
+  std::string text;
+  for (int j = 0; j < 5; ++j) text += C1Row(300 + j, "11:29:13", j);
+  for (int j = 0; j < 5; ++j) text += C1Row(310 + j, "11:29:14", j);
+  const auto r = io::ParseCombinedCsv(text, "c1.csv", {});
+  ASSERT_EQ(r.value.tracks.master.obs.size(), 2u);  // today's behaviour: first row per stamp
+  EXPECT_DOUBLE_EQ(r.value.tracks.master.obs[1].px.x(), 310);
+  ASSERT_EQ(r.rejected.size(), 8u);
+  EXPECT_EQ(r.rejected[0].line, 2);
+  EXPECT_NE(r.rejected[0].message.find("duplicate time stamp (same as line 1)"), std::string::npos);
+  EXPECT_NE(r.rejected[0].message.find("--row-rate"), std::string::npos) << r.rejected[0].message;
+  EXPECT_TRUE(r.warnings.empty());
+}
+
+TEST(CombinedCsv, HeaderNamesSelectTheColumnsWithLlaTruth) {
+  // Any order, dissertation-like names ("Master X"), an extra column that
+  // is ignored, and MSL feet that need the geoid separation.
+  const std::string text =
+      "UTC,Master X,Master Y,Master Area,note,lat_deg,lon_deg,h_msl_ft,Remote X,Remote Y,"
+      "Remote Area\n"
+      "113000,330.5,200,40,a,35.4,-97.6,1500,320,240,0\n"
+      "113000,331.5,201,41,b,35.4,-97.6,1510,100,120,30\n";
+  io::CombinedOptions options;
+  options.row_rate = 5;
+  EXPECT_THROW(io::ParseCombinedCsv(text, "c1.csv", options), InputError);  // no geoid
+  options.geoid_separation_m = -28.0;
+  const auto r = io::ParseCombinedCsv(text, "c1.csv", options);
+  ASSERT_TRUE(r.rejected.empty()) << r.rejected[0].str();
+  ASSERT_EQ(r.value.tracks.master.obs.size(), 2u);
+  EXPECT_DOUBLE_EQ(r.value.tracks.master.obs[1].px.x(), 331.5);
+  EXPECT_DOUBLE_EQ(r.value.tracks.remote.obs[1].px.y(), 120);
+  // The first stamp has 2 of 5 rows: aligned to the end of 11:30:00.
+  EXPECT_EQ(r.value.truth.samples[0].t, (11 * 3600 + 30 * 60) * kNsPerSecond + 600'000'000);
+  EXPECT_NEAR(r.value.truth.samples[1].lla.h_ellipsoid_m, 1510 * 0.3048 - 28.0, 1e-6);
+}
+
+TEST(CombinedCsv, HeaderlessFileWithAColumnOrder) {
+  const Eigen::Vector3d p = geo::EcefFromLla({35.40, -97.6057, 400.0});
+  const std::string row =
+      fmt::format("{:.3f},{:.3f},{:.3f},11:29:13,331,201,41\n", p.x(), p.y(), p.z());
+  io::CombinedOptions options;
+  options.columns =
+      io::SplitColumnNames("x_ecef_m,y_ecef_m,z_ecef_m,utc,master_x,master_y,master_area");
+  const auto r = io::ParseCombinedCsv(row, "h.csv", options);
+  ASSERT_EQ(r.value.tracks.master.obs.size(), 1u);
+  EXPECT_TRUE(r.value.tracks.remote.obs.empty());  // no remote columns
+  EXPECT_DOUBLE_EQ(r.value.tracks.master.obs[0].px.x(), 331);
+  EXPECT_NEAR(r.value.truth.samples[0].lla.h_ellipsoid_m, 400.0, 1e-3);
+  // The default order (Appendix C's seven, then ECEF) does not fit this row.
+  const auto d = io::ParseCombinedCsv(row, "h.csv", {});
+  EXPECT_TRUE(d.value.truth.samples.empty());
+  ASSERT_EQ(d.rejected.size(), 1u);
+  EXPECT_EQ(d.rejected[0].line, 1);
+
+  std::string error;
+  EXPECT_FALSE(io::CombinedLayoutFromNames(io::SplitColumnNames("utc,master_x,master_y,bogus"),
+                                           false, &error));
+  EXPECT_NE(error.find("column 4: unknown name 'bogus'"), std::string::npos) << error;
+  EXPECT_FALSE(io::CombinedLayoutFromNames(
+      io::SplitColumnNames("utc,master_x,master_y,master_area"), false, &error));
+  EXPECT_NE(error.find("truth columns"), std::string::npos) << error;
+  EXPECT_FALSE(io::CombinedLayoutFromNames(
+      io::SplitColumnNames("utc,utc,master_x,master_y,master_area,x_ecef_m,y_ecef_m,z_ecef_m"),
+      false, &error));
+  EXPECT_NE(error.find("columns 1 and 2 are both 'utc'"), std::string::npos) << error;
+  options.columns = io::SplitColumnNames("utc,master_x");
+  EXPECT_THROW(io::ParseCombinedCsv(row, "h.csv", options), InputError);
+  EXPECT_THROW(io::ParseCombinedCsv("", "e.csv", {}), InputError);
+}
+
+TEST(DissertationCsv, RowRateSpreadsAppendixCRepeatedStamps) {
+  std::string text = "Remote X,Remote Y,Remote Area,Master X,Master Y,Master Area,UTC\n";
+  for (int j = 0; j < 5; ++j) text += fmt::format("1,2,3,{},5,6,11:29:13\n", 300 + j);
+  for (int j = 0; j < 5; ++j) text += fmt::format("1,2,3,{},5,6,11:29:14\n", 310 + j);
+  io::DissertationLayout layout;
+  const auto dropped = io::ParseDissertationCsv(text, "d.csv", layout);
+  EXPECT_EQ(dropped.value.master.obs.size(), 2u);
+  EXPECT_EQ(dropped.rejected.size(), 8u);  // reported once, not per camera
+  layout.row_rate = 5;
+  const auto r = io::ParseDissertationCsv(text, "d.csv", layout);
+  EXPECT_TRUE(r.rejected.empty());
+  ASSERT_EQ(r.value.master.obs.size(), 10u);
+  ASSERT_EQ(r.value.remote.obs.size(), 10u);
+  for (int j = 0; j < 10; ++j) {
+    EXPECT_EQ(r.value.master.obs[j].t, kT13 + j * 200'000'000);
+    EXPECT_EQ(r.value.remote.obs[j].t, r.value.master.obs[j].t);
+    EXPECT_DOUBLE_EQ(r.value.master.obs[j].px.x(), j < 5 ? 300 + j : 305 + j);
+  }
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_NE(r.warnings[0].find("spread 10 repeated stamps at 5 rows/s over 2 seconds"),
+            std::string::npos)
+      << r.warnings[0];
+}
+
+TEST(StampSpread, FractionalStampsAreBoundedByTheNextStamp) {
+  // 10 Hz stamps where one stamp repeats 3 times: at 20 rows/s the third row
+  // would reach the next stamp.
+  std::vector<TimeNs> t = {0, 100'000'000, 100'000'000, 100'000'000, 200'000'000};
+  const std::vector<int> lines = {2, 3, 4, 5, 6};
+  std::vector<Diagnostic> rejected;
+  io::StampSpread spread;
+  const auto keep = io::SpreadRepeatedStamps(t, lines, 20, "f.csv", rejected, &spread);
+  ASSERT_EQ(keep.size(), 4u);
+  EXPECT_EQ(t[keep[1]], 100'000'000);
+  EXPECT_EQ(t[keep[2]], 150'000'000);
+  EXPECT_EQ(t[keep[3]], 200'000'000);
+  ASSERT_EQ(rejected.size(), 1u);
+  EXPECT_EQ(rejected[0].line, 5);
+  EXPECT_NE(rejected[0].message.find("the next stamp (line 6)"), std::string::npos)
+      << rejected[0].message;
+  EXPECT_EQ(spread.rows_dropped, 1);
+  // Unique stamps: nothing to do, and the warning says so.
+  std::vector<TimeNs> u = {kT13, kT13 + 200'000'000};
+  const auto all = io::SpreadRepeatedStamps(u, {1, 2}, 5, "u.csv", rejected, &spread);
+  EXPECT_EQ(all.size(), 2u);
+  EXPECT_EQ(u[1], kT13 + 200'000'000);
+  EXPECT_NE(spread.Describe().find("nothing spread"), std::string::npos) << spread.Describe();
 }
 
 }  // namespace

@@ -12,8 +12,10 @@
 #include "app/checks.hpp"
 #include "app/command.hpp"
 #include "deptrack/calib/calibrate.hpp"
+#include "deptrack/calib/inputs.hpp"
 #include "deptrack/camera/calibration_file.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/io/dissertation_csv.hpp"
 #include "deptrack/site/site.hpp"
 
 namespace deptrack::app {
@@ -21,7 +23,9 @@ namespace {
 
 struct CalibrateArgs {
   std::string site_path, camera, out, robust = "huber";
-  std::vector<std::string> truth, track, dissertation;
+  std::vector<std::string> truth, track, dissertation, combined;
+  double row_rate = 0.0;
+  std::string columns;
   std::optional<double> geoid_separation_m;
   bool no_position_prior = false, no_hardware_prior = false, print_options = false;
   calib::CalibrationOptions options;
@@ -39,7 +43,8 @@ std::vector<calib::FlightFiles> PairFiles(const CalibrateArgs& a, const CLI::App
       files.push_back({"", a.dissertation[n_diss++], true});
     }
   }
-  if (files.empty()) throw InputError("calibrate: give at least one --track or --dissertation-csv");
+  if (files.empty() && a.combined.empty())
+    throw InputError("calibrate: give at least one --track, --dissertation-csv or --combined");
   if (files.size() != a.truth.size()) {
     throw InputError(
         fmt::format("calibrate: {} camera file(s) but {} --truth file(s); give one "
@@ -67,6 +72,7 @@ int RunCalibrate(CalibrateArgs a, const CLI::App& sub) {
     AddPaths(inputs, "--truth", a.truth);
     AddPaths(inputs, "--track", a.track);
     AddPaths(inputs, "--dissertation-csv", a.dissertation);
+    AddPaths(inputs, "--combined", a.combined);
     files::RefuseOutputsOverInputs(inputs, {{"--out", a.out}});
     files::EnsureWritableDirectory(files::ParentDirectory(a.out), "--out");
   }
@@ -75,12 +81,24 @@ int RunCalibrate(CalibrateArgs a, const CLI::App& sub) {
   std::optional<double> geoid = a.geoid_separation_m;
   if (!geoid && site.geoid_separation_given) geoid = site.geoid_separation_m;
   const auto files = PairFiles(a, sub);
+  calib::FlightReadOptions read;
+  read.row_rate = a.row_rate;
+  if (!a.columns.empty()) read.columns = io::SplitColumnNames(a.columns);
   std::vector<Diagnostic> rejected;
-  auto flights = calib::LoadFlights(files, a.camera, geoid, &rejected);
+  std::vector<std::string> warnings, summaries;
+  auto flights = calib::LoadFlights(files, a.camera, geoid, read, &rejected, &warnings);
+  for (const std::string& path : a.combined) {
+    summaries.emplace_back();
+    flights.push_back(calib::LoadCombinedFlight(path, a.camera, geoid, read, &rejected, &warnings,
+                                                &summaries.back()));
+  }
   for (const auto& d : rejected) fmt::print(stderr, "{} (line skipped)\n", d.str());
+  for (const auto& w : warnings) spdlog::warn("{}", w);
+  for (const auto& s : summaries) spdlog::info("{}", s);
 
-  const calib::CalibrationInput input =
+  calib::CalibrationInput input =
       calib::MakeCalibrationInput(site, a.camera, std::move(flights), files, a.options);
+  input.inputs.insert(input.inputs.end(), a.combined.begin(), a.combined.end());
   const calib::CalibrationResult result = calib::Calibrate(input, a.options);
   fmt::print("{}", calib::FormatReport(result.report));
   if (!result.ok()) {
@@ -107,6 +125,27 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--track", a->track, "2-D track CSV of a flight (pairs with a --truth)");
       sub.add_option("--dissertation-csv", a->dissertation,
                      "Dissertation two-camera CSV of a flight (pairs with a --truth)");
+      sub.add_option(
+          "--combined", a->combined,
+          "Calibration-flight CSV with both cameras' pixels and the GPS truth in each row "
+          "(Appendix C1 layout; needs no --truth)");
+      sub.add_option(
+             "--row-rate", a->row_rate,
+             "Rows per second under one repeated time stamp in --combined and "
+             "--dissertation-csv files (e.g. 5); spreads them at 1/rate s (0 = report repeats)")
+          ->check(checks::Real(0, io::kMaxRowRate, "rows/s"));
+      sub.add_option("--columns", a->columns,
+                     "Column names of --combined files in file order, comma-separated (overrides a "
+                     "header; default: the header, or " +
+                         std::string(io::kDefaultCombinedColumns) + ")")
+          ->check(CLI::Validator(
+              [](std::string& text) {
+                std::string error;
+                if (!io::CombinedLayoutFromNames(io::SplitColumnNames(text), false, &error))
+                  return error;
+                return std::string();
+              },
+              "NAMES"));
       sub.add_option("--geoid-separation", a->geoid_separation_m,
                      "Geoid separation N, metres, for MSL truth heights (default: the site's)")
           ->check(checks::Real(-site::limits::kMaxGeoidSeparationM,

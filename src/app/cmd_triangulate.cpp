@@ -8,6 +8,7 @@
 #include "app/command.hpp"
 #include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/io/dissertation_csv.hpp"
 #include "deptrack/triangulate/job.hpp"
 
 namespace deptrack::app {
@@ -17,6 +18,8 @@ struct Options {
   std::vector<std::string> calibs;
   std::vector<std::string> tracks;  // name=path
   std::string dissertation_csv;
+  std::string combined_csv, columns;
+  double row_rate = 0.0;
   std::string site = std::string(DEPTRACK_SOURCE_DIR) + "/config/kokc_17r.toml";
   std::string method = "optimal";
   double pixel_sigma_px = 0.5;
@@ -30,6 +33,7 @@ int Run(const Options& o) {
   AddPaths(inputs, "--calib", o.calibs);
   AddPaths(inputs, "--track", o.tracks, true);
   AddPaths(inputs, "--dissertation-csv", {o.dissertation_csv});
+  AddPaths(inputs, "--combined", {o.combined_csv});
   AddPaths(inputs, "--site", {o.site});
   files::RefuseOutputsOverInputs(inputs, {{"--out", o.out}});
   files::EnsureWritableDirectory(files::ParentDirectory(o.out), "--out");
@@ -43,14 +47,31 @@ int Run(const Options& o) {
     tracks.push_back(std::move(r.value));
     rejected.insert(rejected.end(), r.rejected.begin(), r.rejected.end());
   }
+  std::vector<std::string> warnings;
   if (!o.dissertation_csv.empty()) {
-    auto r = io::ReadDissertationCsv(o.dissertation_csv);
+    io::DissertationLayout layout;
+    layout.row_rate = o.row_rate;
+    auto r = io::ReadDissertationCsv(o.dissertation_csv, layout);
     tracks.push_back(std::move(r.value.master));
     tracks.push_back(std::move(r.value.remote));
     rejected.insert(rejected.end(), r.rejected.begin(), r.rejected.end());
+    warnings.insert(warnings.end(), r.warnings.begin(), r.warnings.end());
   }
-  if (tracks.empty()) throw InputError("give --track NAME=PATH (twice) or --dissertation-csv");
+  if (!o.combined_csv.empty()) {
+    // The truth columns are not used here (evaluate compares against truth).
+    io::CombinedOptions co;
+    co.row_rate = o.row_rate;
+    if (!o.columns.empty()) co.columns = io::SplitColumnNames(o.columns);
+    auto r = io::ReadCombinedCsv(o.combined_csv, co);
+    for (auto* t : {&r.value.tracks.master, &r.value.tracks.remote})
+      if (!t->obs.empty()) tracks.push_back(std::move(*t));
+    rejected.insert(rejected.end(), r.rejected.begin(), r.rejected.end());
+    warnings.insert(warnings.end(), r.warnings.begin(), r.warnings.end());
+  }
+  if (tracks.empty())
+    throw InputError("give --track NAME=PATH (twice), --dissertation-csv or --combined");
   for (const Diagnostic& d : rejected) spdlog::warn("rejected {}", d.str());
+  for (const std::string& w : warnings) spdlog::warn("{}", w);
 
   triangulate::JobOptions jo;
   jo.method = triangulate::ParseMethod(o.method, "--method");
@@ -75,6 +96,23 @@ const bool kRegistered = RegisterCommand(
       sub.add_option("--track", o->tracks, "NAME=PATH of a camera's 2-D track CSV");
       sub.add_option("--dissertation-csv", o->dissertation_csv,
                      "Both cameras' tracks in the dissertation's Appendix C layout");
+      sub.add_option("--combined", o->combined_csv,
+                     "Both cameras' tracks from a calibration-flight CSV with GPS truth columns "
+                     "(Appendix C1 layout; the truth is ignored)");
+      sub.add_option("--row-rate", o->row_rate,
+                     "Rows per second under one repeated time stamp in --dissertation-csv or "
+                     "--combined (e.g. 5); spreads them at 1/rate s (0 = report repeats)")
+          ->check(checks::Real(0, io::kMaxRowRate, "rows/s"));
+      sub.add_option("--columns", o->columns,
+                     "Column names of the --combined file in file order (see calibrate --columns)")
+          ->check(CLI::Validator(
+              [](std::string& text) {
+                std::string error;
+                if (!io::CombinedLayoutFromNames(io::SplitColumnNames(text), false, &error))
+                  return error;
+                return std::string();
+              },
+              "NAMES"));
       sub.add_option("--site", o->site, "Site file (runway frame; ENU origin must match)")
           ->capture_default_str();
       sub.add_option("--method", o->method, "optimal, linear or midpoint")->capture_default_str();

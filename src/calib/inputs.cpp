@@ -1,14 +1,72 @@
 // Reading calibration flights from files and assembling the input of one
 // camera from a site file.
+#include "deptrack/calib/inputs.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+
 #include "deptrack/calib/calibrate.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/io/dissertation_csv.hpp"
 #include "deptrack/site/site.hpp"
 
 namespace deptrack::calib {
+namespace {
+
+void RequireDissertationCamera(const std::string& path, const std::string& camera) {
+  if (camera != "master" && camera != "remote") {
+    throw InputError(path +
+                     ": the dissertation layout holds cameras \"master\" and "
+                     "\"remote\", not \"" +
+                     camera + "\"");
+  }
+}
+
+}  // namespace
 
 std::vector<Flight> LoadFlights(const std::vector<FlightFiles>& files, const std::string& camera,
                                 std::optional<double> geoid_separation_m,
                                 std::vector<Diagnostic>* rejected) {
+  return LoadFlights(files, camera, geoid_separation_m, {}, rejected, nullptr);
+}
+
+Flight LoadCombinedFlight(const std::string& path, const std::string& camera,
+                          std::optional<double> geoid_separation_m,
+                          const FlightReadOptions& options, std::vector<Diagnostic>* rejected,
+                          std::vector<std::string>* warnings, std::string* summary) {
+  RequireDissertationCamera(path, camera);
+  io::CombinedOptions co;
+  co.columns = options.columns;
+  co.row_rate = options.row_rate;
+  co.geoid_separation_m = geoid_separation_m;
+  auto r = io::ReadCombinedCsv(path, co);
+  if (rejected) rejected->insert(rejected->end(), r.rejected.begin(), r.rejected.end());
+  if (warnings) warnings->insert(warnings->end(), r.warnings.begin(), r.warnings.end());
+  Flight fl;
+  fl.name = path;
+  fl.track =
+      camera == "master" ? std::move(r.value.tracks.master) : std::move(r.value.tracks.remote);
+  if (fl.track.obs.empty() && !r.value.truth.samples.empty()) {
+    throw InputError(fmt::format("{}: the file has no {} pixel columns ({}_x, {}_y, {}_area)", path,
+                                 camera, camera, camera, camera));
+  }
+  fl.truth = std::move(r.value.truth);
+  if (summary) {
+    const auto detections = std::count_if(
+        fl.track.obs.begin(), fl.track.obs.end(),
+        [](const io::Observation2d& o) { return o.state != io::DetectionState::kNone; });
+    *summary = fmt::format("{}: {} data rows, {} used ({} rejected), {} {} detections", path,
+                           r.value.data_rows, fl.truth.samples.size(), r.rejected.size(),
+                           detections, camera);
+  }
+  return fl;
+}
+
+std::vector<Flight> LoadFlights(const std::vector<FlightFiles>& files, const std::string& camera,
+                                std::optional<double> geoid_separation_m,
+                                const FlightReadOptions& options, std::vector<Diagnostic>* rejected,
+                                std::vector<std::string>* warnings) {
   std::vector<Flight> flights;
   const auto keep = [&](const std::vector<Diagnostic>& d) {
     if (rejected) rejected->insert(rejected->end(), d.begin(), d.end());
@@ -20,14 +78,13 @@ std::vector<Flight> LoadFlights(const std::vector<FlightFiles>& files, const std
     keep(truth.rejected);
     fl.truth = std::move(truth.value);
     if (f.dissertation_layout) {
-      if (camera != "master" && camera != "remote") {
-        throw InputError(f.track_csv +
-                         ": the dissertation layout holds cameras \"master\" and "
-                         "\"remote\", not \"" +
-                         camera + "\"");
-      }
-      auto tracks = io::ReadDissertationCsv(f.track_csv);
+      RequireDissertationCamera(f.track_csv, camera);
+      io::DissertationLayout layout;
+      layout.row_rate = options.row_rate;
+      auto tracks = io::ReadDissertationCsv(f.track_csv, layout);
       keep(tracks.rejected);
+      if (warnings)
+        warnings->insert(warnings->end(), tracks.warnings.begin(), tracks.warnings.end());
       fl.track =
           camera == "master" ? std::move(tracks.value.master) : std::move(tracks.value.remote);
     } else {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 
+#include "deptrack/io/dissertation_csv.hpp"
 #include "io/cells.hpp"
 #include "io/csv.hpp"
 
@@ -117,7 +118,8 @@ ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& 
   const auto header = csv::Split(lines[first]);
   const int c_utc = csv::Column(header, "utc"), c_frame = csv::Column(header, "frame"),
             c_u = csv::Column(header, "u_px"), c_v = csv::Column(header, "v_px"),
-            c_area = csv::Column(header, "area_px"), c_state = csv::Column(header, "state");
+            c_area = csv::Column(header, "area_px"), c_state = csv::Column(header, "state"),
+            c_sigma = csv::Column(header, "sigma_px");
   const std::array<int, 4> c_box{csv::Column(header, "bbox_x"), csv::Column(header, "bbox_y"),
                                  csv::Column(header, "bbox_w"), csv::Column(header, "bbox_h")};
   const bool has_box = c_box[0] >= 0 && c_box[1] >= 0 && c_box[2] >= 0 && c_box[3] >= 0;
@@ -129,8 +131,8 @@ ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& 
                       "area_px[,state])",
                       path, first + 1, name));
   }
-  const int needed =
-      std::max({c_utc, c_frame, c_u, c_v, c_area, c_state, c_box[0], c_box[1], c_box[2], c_box[3]});
+  const int needed = std::max(
+      {c_utc, c_frame, c_u, c_v, c_area, c_state, c_sigma, c_box[0], c_box[1], c_box[2], c_box[3]});
   TimeBaseGuard guard;
   std::vector<Observation2d> rows;
   std::vector<int> row_lines;
@@ -193,6 +195,15 @@ ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& 
       }
       o.state = *s;
     }
+    // The tracker's measured centroid noise; optional, empty = not known.
+    if (c_sigma >= 0 && !row[c_sigma].empty()) {
+      const auto sigma = cells::Number(row, c_sigma, "sigma_px", 0.0, kMaxAbsPixel, "px", &error);
+      if (!sigma) {
+        reject(error);
+        continue;
+      }
+      o.sigma_px = *sigma;
+    }
     rows.push_back(o);
     row_lines.push_back(line_no);
   }
@@ -205,7 +216,7 @@ ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& 
 void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
   files::AtomicFile file(path);
   std::ostream& out = file.out();
-  out << "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state\n";
+  out << "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state,sigma_px\n";
   for (const auto& o : track.obs) {
     out << fmt::format("{},{},{:.4f},{:.4f},{:.1f},", FormatUtc(o.t, track.base), o.frame, o.px.x(),
                        o.px.y(), o.area_px);
@@ -213,7 +224,9 @@ void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
       out << ",,,,";
     else
       out << fmt::format("{},{},{},{},", o.bbox.x, o.bbox.y, o.bbox.width, o.bbox.height);
-    out << StateName(o.state) << "\n";
+    out << StateName(o.state) << ",";
+    if (o.sigma_px > 0) out << fmt::format("{:.4f}", o.sigma_px);
+    out << "\n";
   }
   file.Commit();
 }
@@ -300,8 +313,8 @@ ReadResult<DissertationTracks> ParseDissertationCsv(const std::string& text,
   }
   if (data_rows == 0) throw InputError(path + ": no data rows");
   std::vector<Diagnostic> dup_remote;  // the same lines as the master's; report once
-  SortAndDropDuplicates(master, master_lines, path, result.rejected);
-  SortAndDropDuplicates(remote, remote_lines, path, dup_remote);
+  SpreadRowStamps(master, master_lines, layout.row_rate, path, result.rejected, &result.warnings);
+  SpreadRowStamps(remote, remote_lines, layout.row_rate, path, dup_remote, nullptr);
   const TimeBase base = guard.base.value_or(TimeBase::kTimeOfDay);
   result.value.master.obs = std::move(master);
   result.value.master.base = base;

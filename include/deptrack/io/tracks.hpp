@@ -31,6 +31,7 @@ struct Observation2d {
   double area_px = 0.0;      // blob area, pixels
   PixelBox bbox;             // blob bounding box (empty when not known)
   DetectionState state = DetectionState::kDetected;
+  double sigma_px = 0.0;  // measured one-sigma centroid noise, pixels, 0 = unknown
 };
 
 struct Track2d {
@@ -76,7 +77,8 @@ inline constexpr double kMaxAbsEnuM = 1e6;
 template <typename T>
 struct ReadResult {
   T value;
-  std::vector<Diagnostic> rejected;  // bad lines, each named; the rest is in value
+  std::vector<Diagnostic> rejected;   // bad lines, each named; the rest is in value
+  std::vector<std::string> warnings;  // what the reader changed, e.g. spread stamps
 };
 
 // deptrack's own 2-D track CSV: header
@@ -93,11 +95,15 @@ void WriteTrack2dCsv(const std::string& path, const Track2d& track);
 // cameras. Column order is configurable; the default is the brief's
 // "remote x, y, area, master x, y, area, UTC". (320, 240, 0) is "no
 // detection" and becomes kNone. Returns one Track2d per camera.
+// Repeated stamps: with row_rate > 0 they are spread (SpreadRepeatedStamps in
+// io/dissertation_csv.hpp); without, they are reported and the first row of a
+// stamp is kept. The same rows with GPS truth added: ReadCombinedCsv there.
 struct DissertationLayout {
   int remote_x = 0, remote_y = 1, remote_area = 2;
   int master_x = 3, master_y = 4, master_area = 5;
   int utc = 6;
   bool has_header = false;  // autodetected when the first row is not numeric
+  double row_rate = 0.0;    // rows per second under one repeated stamp; 0 = do not spread
 };
 struct DissertationTracks {
   Track2d master;
