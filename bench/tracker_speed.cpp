@@ -1,7 +1,9 @@
 // Per-frame cost of Tracker::Process at 640×480 and 1920×1080: steady-state
 // tracking of a moving blob with the window, the same with full-frame
-// search, and acquisition (searching the start region, nothing there).
-// Rendering the frames is not timed.
+// search, tracking a large slow target (a near aircraft, 150 / 350 px wide,
+// creeping 0.2 px per frame: the silhouette path), and acquisition
+// (searching the start region, nothing there; this includes the background
+// model). Rendering the frames is not timed.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -19,13 +21,21 @@ namespace video = deptrack::video;
 
 constexpr TimeNs kFramePeriodNs = kNsPerSecond / 30;
 
-// Frames of a dark ellipse crossing a noisy bright background at 1.5 px per
-// frame. A pool of buffers (more than the tracker keeps) is reused: only the
-// patch where the ellipse was drawn is restored, so rendering is cheap and
-// no buffer the tracker still holds is written to.
+// Frames of a dark ellipse crossing a noisy bright background (24 × 8 px at
+// 1.5 px per frame unless told otherwise; shown from the 10th frame after a
+// restart, so the background model first sees the empty scene). A pool of buffers (more than the
+// tracker keeps) is reused: only the patch where the ellipse was drawn is restored, so rendering is
+// cheap and no buffer the tracker still holds is written to.
 class Movie {
  public:
-  Movie(cv::Size size, bool with_blob) : size_(size), with_blob_(with_blob) {
+  Movie(cv::Size size, bool with_blob, double semi_major_px = 12, double semi_minor_px = 4,
+        double speed_px = 1.5)
+      : size_(size),
+        with_blob_(with_blob),
+        a_(semi_major_px),
+        b_(semi_minor_px),
+        speed_(speed_px),
+        x0_(semi_major_px + 28) {
     cv::RNG rng(99);
     for (int i = 0; i < kPool; ++i) {
       cv::Mat m(size, CV_8UC1);
@@ -41,15 +51,17 @@ class Movie {
     cv::Mat& buf = pool_[static_cast<std::size_t>(slot)];
     cv::Rect& dirty = dirty_[static_cast<std::size_t>(slot)];
     if (!dirty.empty()) base_[static_cast<std::size_t>(slot)](dirty).copyTo(buf(dirty));
-    if (with_blob_) {
-      const double x = x0_ + 1.5 * static_cast<double>(index_ - start_);
+    dirty = cv::Rect();
+    if (with_blob_ && index_ - start_ >= kHidden) {
+      const double x = x0_ + speed_ * static_cast<double>(index_ - start_ - kHidden);
       const double y = size_.height * 0.6;
       cv::ellipse(buf, cv::Point(static_cast<int>(x * 256), static_cast<int>(y * 256)),
-                  cv::Size(12 * 256, 4 * 256), 0, 0, 360, cv::Scalar(70), cv::FILLED, cv::LINE_AA,
-                  8);
-      dirty = cv::Rect(static_cast<int>(x) - 16, static_cast<int>(y) - 8, 32, 16) &
+                  cv::Size(static_cast<int>(a_ * 256), static_cast<int>(b_ * 256)), 0, 0, 360,
+                  cv::Scalar(70), cv::FILLED, cv::LINE_AA, 8);
+      dirty = cv::Rect(static_cast<int>(x - a_) - 4, static_cast<int>(y - b_) - 4,
+                       static_cast<int>(2 * a_) + 8, static_cast<int>(2 * b_) + 8) &
               cv::Rect(0, 0, size_.width, size_.height);
-      inside_ = x < size_.width - 40;
+      inside_ = x + a_ < size_.width - 28;
     }
     video::Frame f;
     f.index = index_;
@@ -64,12 +76,14 @@ class Movie {
 
  private:
   static constexpr int kPool = 40;  // > frame_gap_max + 1
+  static constexpr int kHidden = 10;
   cv::Size size_;
   bool with_blob_;
+  double a_, b_, speed_;
   std::vector<cv::Mat> base_, pool_;
   std::vector<cv::Rect> dirty_;
   std::int64_t index_ = 0, start_ = 0;
-  double x0_ = 40.0;
+  double x0_;
   bool inside_ = true;
 };
 
@@ -89,8 +103,9 @@ void Acquire(track::Tracker& tracker, Movie& movie) {
   for (int i = 0; i < 200 && !tracker.tracking(); ++i) tracker.Process(movie.Next());
 }
 
-void BM_Track(benchmark::State& state, cv::Size size, bool full_frame) {
-  Movie movie(size, true);
+void BM_Track(benchmark::State& state, cv::Size size, bool full_frame, double semi_major_px = 12,
+              double semi_minor_px = 4, double speed_px = 1.5) {
+  Movie movie(size, true, semi_major_px, semi_minor_px, speed_px);
   const auto options = Options(size, full_frame);
   auto tracker = std::make_unique<track::Tracker>(
       deptrack::camera::ImageSize{size.width, size.height}, options);
@@ -115,9 +130,11 @@ void BM_Track(benchmark::State& state, cv::Size size, bool full_frame) {
       frames > 0 ? static_cast<double>(detected) / static_cast<double>(frames) : 0.0;
 }
 
-void BM_Acquire(benchmark::State& state, cv::Size size) {
+void BM_Acquire(benchmark::State& state, cv::Size size, bool background = true) {
   Movie movie(size, false);
-  track::Tracker tracker({size.width, size.height}, Options(size, false));
+  auto options = Options(size, false);
+  options.background = background;
+  track::Tracker tracker({size.width, size.height}, options);
   for (auto _ : state) {
     state.PauseTiming();
     const video::Frame f = movie.Next();
@@ -134,9 +151,18 @@ BENCHMARK_CAPTURE(BM_Track, full_frame_640x480, cv::Size(640, 480), true)
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Track, full_frame_1920x1080, cv::Size(1920, 1080), true)
     ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_Track, large_slow_640x480, cv::Size(640, 480), false, 75.0, 15.0, 0.2)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_Track, large_slow_1920x1080, cv::Size(1920, 1080), false, 175.0, 35.0, 0.2)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Acquire, start_region_640x480, cv::Size(640, 480))
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Acquire, start_region_1920x1080, cv::Size(1920, 1080))
+    ->Unit(benchmark::kMicrosecond);
+// The same without the background model: the difference path alone.
+BENCHMARK_CAPTURE(BM_Acquire, no_background_640x480, cv::Size(640, 480), false)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_Acquire, no_background_1920x1080, cv::Size(1920, 1080), false)
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

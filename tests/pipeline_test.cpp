@@ -120,6 +120,35 @@ class RecordingSink final : public Sink {
   TimeNs last_ = std::numeric_limits<TimeNs>::min();
 };
 
+// The first frame in which a camera's disc lies wholly inside the image
+// (it rises into view from the bottom edge): a blob cut by the edge has a
+// biased centroid, and the tracker rightly neither starts nor feeds a
+// track with it.
+int FirstWholeFrame(const camera::Pinhole& cam, TimeNs phase) {
+  const auto& w = TheWorld();
+  for (int i = 0; i < 10000; ++i) {
+    const auto s = sim::InterpolateState(w.states, w.t_begin + phase + FromSeconds(i / kRateHz));
+    const auto px = cam.Project(s.p_enu_m);
+    if (!px) continue;
+    const double r =
+        std::max(1.5, kSpanM / 6 / (s.p_enu_m - cam.Center()).norm() * cam.params().focal_px);
+    if (px->x() - r > 0 && px->y() - r > 0 && px->x() + r < w.image.width - 1 &&
+        px->y() + r < w.image.height - 1)
+      return i;
+  }
+  return 10000;
+}
+
+// Observations a tracker should give over `frames` frames: every frame from
+// the first one wholly in view, less the frame gap and the M-of-N
+// confirmation window, with 5 % to spare.
+size_t ExpectedObservations(const camera::Pinhole& cam, TimeNs phase, int frames) {
+  // A difference blob spans both frames differenced: frame_gap frames more.
+  const track::TrackerOptions o;
+  const int first = FirstWholeFrame(cam, phase) + o.frame_gap + o.confirm_window;
+  return frames > first ? static_cast<size_t>(0.95 * (frames - first)) : 0;
+}
+
 std::vector<CameraStream> Streams(int frames, int master_fail_after = -1) {
   const auto& w = TheWorld();
   std::vector<CameraStream> s(2);
@@ -153,9 +182,13 @@ TEST(Pipeline, TracksEveryFrameInTimeOrderAndFollowsTheTruth) {
   EXPECT_EQ(sink.out_of_order, 0);
   EXPECT_EQ(static_cast<size_t>(sink.observations),
             r.tracks[0].obs.size() + r.tracks[1].obs.size());
-  EXPECT_GT(r.tracks[0].obs.size(), kFrames * 8u / 10);
-  EXPECT_GT(r.tracks[1].obs.size(), kFrames * 8u / 10);
-  ASSERT_GT(r.filtered.size(), static_cast<size_t>(kFrames));
+  const auto& w = TheWorld();
+  const size_t master_expected = ExpectedObservations(w.master, 0, kFrames);
+  const size_t remote_expected = ExpectedObservations(w.remote, FromSeconds(0.023 - 0.1), kFrames);
+  EXPECT_GT(master_expected, kFrames / 2u);  // the test would prove little otherwise
+  EXPECT_GE(r.tracks[0].obs.size(), master_expected);
+  EXPECT_GE(r.tracks[1].obs.size(), remote_expected);
+  ASSERT_GT(r.filtered.size(), (master_expected + remote_expected) * 9 / 10);
   EXPECT_EQ(r.smoothed.size(), r.filtered.size());
   EXPECT_EQ(static_cast<size_t>(sink.states), r.filtered.size());
   // The disc's centre is the projected position: the smoothed track must be
@@ -177,8 +210,10 @@ TEST(Pipeline, ABrokenStreamEndsItsCameraAndKeepsWhatWasTracked) {
   EXPECT_EQ(r.cameras[0].frames_read, 40);
   EXPECT_TRUE(r.cameras[1].error.empty());
   EXPECT_EQ(r.cameras[1].frames_read, 120);  // the other camera is not cut short
-  EXPECT_GT(r.tracks[0].obs.size(), 20u);
-  EXPECT_GT(r.tracks[1].obs.size(), 90u);
+  const auto& w = TheWorld();
+  EXPECT_GE(r.tracks[0].obs.size(), ExpectedObservations(w.master, 0, 40));
+  EXPECT_GE(r.tracks[1].obs.size(), ExpectedObservations(w.remote, FromSeconds(0.023 - 0.1), 120));
+  EXPECT_GT(r.tracks[0].obs.size(), 0u);
 }
 
 TEST(Pipeline, AFrameOfTheWrongSizeStopsThatCameraWithoutADeadlock) {

@@ -338,26 +338,40 @@ TEST(Tracker, ABirdDoesNotStartATrack) {
 }
 
 TEST(Tracker, ABirdDoesNotStealARunningTrack) {
-  const Scene scene({640, 480});
-  Tracker tracker(scene.image(), TrackerOptions{});
-  // Overtakes the aircraft from frame 40 on, passing 14 px above its centre
-  // (8 px of clear sky between them), inside the tracking window.
-  const Eigen::Vector2d at40 = kAircraft.At(kT0 + 40 * kFramePeriodNs);
-  const MovingEllipse bird{
-      {at40.x() - 90.0, at40.y() - 14.0}, {6.0, kAircraft.velocity_px_per_frame.y()}, 3.0, 2.0, 60};
-  const FeedResult run = Feed(tracker, scene, 100, [&](int i) {
-    if (i < 40) return std::vector{kAircraft};
-    MovingEllipse b = bird;
-    b.start_px -= b.velocity_px_per_frame * 40;  // at the start position in frame 40
-    return std::vector{kAircraft, b};
-  });
-  EXPECT_TRUE(tracker.tracking());
-  EXPECT_EQ(tracker.stats().tracks_started, 1);
-  EXPECT_EQ(tracker.stats().tracks_dropped, 0);
-  for (const auto& obs : run.obs) {
-    EXPECT_LT((obs.px - kAircraft.At(obs.t)).norm(), 1.0) << "frame " << obs.frame;
+  // Following the silhouette (the default) and following the difference blob.
+  for (const bool follow : {true, false}) {
+    const Scene scene({640, 480});
+    TrackerOptions options;
+    options.silhouette_follow = follow;
+    Tracker tracker(scene.image(), options);
+    // Overtakes the aircraft from frame 40 on, passing 14 px above its centre
+    // (8 px of clear sky between them), inside the tracking window.
+    const Eigen::Vector2d at40 = kAircraft.At(kT0 + 40 * kFramePeriodNs);
+    const MovingEllipse bird{{at40.x() - 90.0, at40.y() - 14.0},
+                             {6.0, kAircraft.velocity_px_per_frame.y()},
+                             3.0,
+                             2.0,
+                             60};
+    const FeedResult run = Feed(tracker, scene, 100, [&](int i) {
+      if (i < 40) return std::vector{kAircraft};
+      MovingEllipse b = bird;
+      b.start_px -= b.velocity_px_per_frame * 40;  // at the start position in frame 40
+      return std::vector{kAircraft, b};
+    });
+    EXPECT_TRUE(tracker.tracking());
+    EXPECT_EQ(tracker.stats().tracks_started, 1);
+    EXPECT_EQ(tracker.stats().tracks_dropped, 0);
+    for (const auto& obs : run.obs) {
+      EXPECT_LT((obs.px - kAircraft.At(obs.t)).norm(), 1.0) << "frame " << obs.frame;
+    }
+    // The difference path sees the bird's blob and refuses it; the silhouette
+    // path measures only the silhouette overlapping the aircraft's last box.
+    if (follow) {
+      EXPECT_GT(tracker.stats().silhouette_detections, 80);
+    } else {
+      EXPECT_GT(tracker.stats().rejected_candidates, 0);
+    }
   }
-  EXPECT_GT(tracker.stats().rejected_candidates, 0);
 }
 
 TEST(Tracker, AnIlluminationStepIsSkippedNotDetected) {
@@ -464,6 +478,18 @@ TEST(Tracker, InvalidOptionsAreAConfigErrorNamingTheKey) {
   o.gap_max_separation_px = 2;
   expect_config_error(o, "gap_max_separation_px");
   o = {};
+  o.background_scale = 0;
+  expect_config_error(o, "background_scale");
+  o = {};
+  o.background_rate = 0;
+  expect_config_error(o, "background_rate");
+  o = {};
+  o.background_min_area_px = 1e9;  // beyond max_area_px
+  expect_config_error(o, "background_min_area_px");
+  o = {};
+  o.min_noise_px = -0.1;
+  expect_config_error(o, "min_noise_px");
+  o = {};
   o.start_region = StartRegion::kRect;
   o.start_rect_x_px = 700;
   EXPECT_THROW(Tracker({640, 480}, o), ConfigError);  // outside the image
@@ -507,6 +533,9 @@ centroid = "binary"
   expect_error("open = 1\n", {"open", "boolean"});
   expect_error("centroid = \"mean\"\n", {"centroid", "\"intensity\""});
   expect_error("diff_low_gray = 300\n", {"cams.toml", "diff_low_gray"});
+  expect_error("frame_gap = 4\nbackground_rate = 1.5\n", {"cams.toml:2", "background_rate"});
+  expect_error("background = \"yes\"\n", {"cams.toml:1", "background", "boolean"});
+  expect_error("background_scale = 2.5\n", {"cams.toml:1", "background_scale", "an integer"});
 }
 
 TEST(TrackerOptionsToml, AFileWithoutATrackerTableOrNotTomlIsRefusedNamingIt) {
@@ -577,6 +606,19 @@ TEST(TrackerOptionsToml, TheShippedExampleHoldsTheDefaults) {
   EXPECT_EQ(o.illumination_jump_gray, d.illumination_jump_gray);
   EXPECT_EQ(o.illumination_compensation, d.illumination_compensation);
   EXPECT_EQ(o.max_changed_fraction, d.max_changed_fraction);
+  EXPECT_EQ(o.silhouette, d.silhouette);
+  EXPECT_EQ(o.silhouette_sigma, d.silhouette_sigma);
+  EXPECT_EQ(o.silhouette_margin_px, d.silhouette_margin_px);
+  EXPECT_EQ(o.silhouette_min_area_px, d.silhouette_min_area_px);
+  EXPECT_EQ(o.silhouette_follow, d.silhouette_follow);
+  EXPECT_EQ(o.background, d.background);
+  EXPECT_EQ(o.background_scale, d.background_scale);
+  EXPECT_EQ(o.background_rate, d.background_rate);
+  EXPECT_EQ(o.background_diff_gray, d.background_diff_gray);
+  EXPECT_EQ(o.background_min_area_px, d.background_min_area_px);
+  EXPECT_EQ(o.background_warmup_frames, d.background_warmup_frames);
+  EXPECT_EQ(o.measured_noise, d.measured_noise);
+  EXPECT_EQ(o.min_noise_px, d.min_noise_px);
 }
 
 // --- The building blocks ---------------------------------------------------

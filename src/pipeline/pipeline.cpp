@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <limits>
 #include <mutex>
 #include <variant>
@@ -180,7 +181,7 @@ struct Pipeline::Impl {
           m.t = t;
           m.camera = next;
           m.px = obs.px;
-          m.sigma_px = options.pixel_sigma_px;
+          m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
           m.frame = obs.frame;
           const auto outcome = filter->Add(m);
           if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised) {

@@ -75,6 +75,39 @@ Eigen::Vector2d PixelKalman::velocity_sigma_px_s() const {
   return {std::sqrt(px_cov_(1, 1)), std::sqrt(py_cov_(1, 1))};
 }
 
+void CentroidNoise::Add(TimeNs t, const Eigen::Vector2d& px, double max_gap_s) {
+  if (have_ > 0 && (t <= t_[have_ - 1] || ToSeconds(t - t_[have_ - 1]) > max_gap_s)) have_ = 0;
+  if (have_ < 2) {
+    t_[have_] = t;
+    p_[have_] = px;
+    ++have_;
+    return;
+  }
+  // Second divided difference (p2 − p1)/h2 − (p1 − p0)/h1 = c0 p0 + c1 p1 +
+  // c2 p2: for a constant velocity it is noise alone, of variance
+  // σ² (c0² + c1² + c2²).
+  const double h1 = ToSeconds(t_[1] - t_[0]), h2 = ToSeconds(t - t_[1]);
+  const double c0 = 1.0 / h1, c2 = 1.0 / h2, c1 = -(c0 + c2);
+  const Eigen::Vector2d d = c0 * p_[0] + c1 * p_[1] + c2 * px;
+  const double factor = c0 * c0 + c1 * c1 + c2 * c2;
+  for (int axis = 0; axis < 2; ++axis) {
+    double e2 = d[axis] * d[axis] / factor;
+    if (samples_ >= kMinSamples) e2 = std::min(e2, 9.0 * var_);
+    ++samples_;
+    // The plain mean first, then a running mean over ~100 samples.
+    const double w = 1.0 / std::min(samples_, 100);
+    var_ += w * (e2 - var_);
+  }
+  t_[0] = t_[1];
+  p_[0] = p_[1];
+  t_[1] = t;
+  p_[1] = px;
+}
+
+double CentroidNoise::sigma_px() const {
+  return samples_ >= kMinSamples ? std::sqrt(std::max(0.0, var_)) : 0.0;
+}
+
 int AdaptFrameGap(int k, double motion_px_per_frame, const TrackerOptions& opts) {
   if (!opts.adaptive_gap) return opts.frame_gap;
   const double separation_px = motion_px_per_frame * k;

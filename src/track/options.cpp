@@ -212,6 +212,13 @@ std::optional<Problem> Check(const TrackerOptions& o) {
   c.Int("silhouette_margin_px", o.silhouette_margin_px, 2, 1000, "px");
   c.Real("silhouette_min_area_px", o.silhouette_min_area_px, 0, o.max_area_px,
          "px (to max_area_px)");
+  c.Int("background_scale", o.background_scale, 1, 64, "");
+  c.Real("background_rate", o.background_rate, 0, 1, "", true);
+  c.Int("background_diff_gray", o.background_diff_gray, 1, 255, "grey levels");
+  c.Real("background_min_area_px", o.background_min_area_px, 1, o.max_area_px,
+         "px (to max_area_px)");
+  c.Int("background_warmup_frames", o.background_warmup_frames, 1, 100000, "frames");
+  c.Real("min_noise_px", o.min_noise_px, 0, 100, "px", true);
   c.Real("accel_noise_px_s2", o.accel_noise_px_s2, 0, 1e6, "px/s²", true);
   c.Real("measurement_noise_px", o.measurement_noise_px, 0, 100, "px", true);
   c.Int("confirm_hits", o.confirm_hits, 2, 32, "detections");
@@ -280,6 +287,15 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
   r.Number("silhouette_sigma", o.silhouette_sigma);
   r.Int("silhouette_margin_px", o.silhouette_margin_px);
   r.Number("silhouette_min_area_px", o.silhouette_min_area_px);
+  r.Bool("silhouette_follow", o.silhouette_follow);
+  r.Bool("background", o.background);
+  r.Int("background_scale", o.background_scale);
+  r.Number("background_rate", o.background_rate);
+  r.Int("background_diff_gray", o.background_diff_gray);
+  r.Number("background_min_area_px", o.background_min_area_px);
+  r.Int("background_warmup_frames", o.background_warmup_frames);
+  r.Bool("measured_noise", o.measured_noise);
+  r.Number("min_noise_px", o.min_noise_px);
   r.Number("accel_noise_px_s2", o.accel_noise_px_s2);
   r.Number("measurement_noise_px", o.measurement_noise_px);
   r.Int("confirm_hits", o.confirm_hits);

@@ -22,33 +22,37 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   if (r.width < 8 || r.height < 8) return std::nullopt;
   const cv::Mat roi = plane(r);
   constexpr int kRing = 2;  // border ring width, pixels
-  auto on_border = [&](int x, int y) {
-    return x < kRing || y < kRing || x >= r.width - kRing || y >= r.height - kRing;
-  };
 
   // Background plane a + b x + c y from the border ring (coordinates local
   // and scaled to the window for conditioning).
   const double sx = 1.0 / r.width, sy = 1.0 / r.height;
+  // Visits the border ring only: whole rows at the top and bottom, kRing
+  // pixels at each end of the rows between.
+  auto for_border = [&](auto&& f) {
+    for (int y = 0; y < r.height; ++y) {
+      const auto* row = roi.ptr<std::uint8_t>(y);
+      if (y < kRing || y >= r.height - kRing) {
+        for (int x = 0; x < r.width; ++x) f(x, y, row[x]);
+      } else {
+        for (int x = 0; x < kRing; ++x) f(x, y, row[x]);
+        for (int x = r.width - kRing; x < r.width; ++x) f(x, y, row[x]);
+      }
+    }
+  };
   Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
   Eigen::Vector3d atb = Eigen::Vector3d::Zero();
-  for (int y = 0; y < r.height; ++y) {
-    const auto* row = roi.ptr<std::uint8_t>(y);
-    for (int x = 0; x < r.width; ++x) {
-      if (!on_border(x, y)) continue;
-      const Eigen::Vector3d phi(1.0, x * sx, y * sy);
-      ata += phi * phi.transpose();
-      atb += phi * row[x];
-    }
-  }
+  for_border([&](int x, int y, std::uint8_t v) {
+    const Eigen::Vector3d phi(1.0, x * sx, y * sy);
+    ata += phi * phi.transpose();
+    atb += phi * v;
+  });
   const Eigen::Vector3d c = ata.ldlt().solve(atb);
   auto background = [&](int x, int y) { return c[0] + c[1] * x * sx + c[2] * y * sy; };
   std::vector<double> border_residual;
   border_residual.reserve(static_cast<size_t>(2 * kRing * (r.width + r.height)));
-  for (int y = 0; y < r.height; ++y) {
-    const auto* row = roi.ptr<std::uint8_t>(y);
-    for (int x = 0; x < r.width; ++x)
-      if (on_border(x, y)) border_residual.push_back(std::abs(row[x] - background(x, y)));
-  }
+  for_border([&](int x, int y, std::uint8_t v) {
+    border_residual.push_back(std::abs(v - background(x, y)));
+  });
   auto mid = border_residual.begin() + static_cast<std::ptrdiff_t>(border_residual.size() / 2);
   std::nth_element(border_residual.begin(), mid, border_residual.end());
   const double noise = std::max(1.0, 1.4826 * *mid);  // MAD → σ; at least 1 grey level
@@ -94,9 +98,15 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
     }
   }
   int on_edge = 0;
-  for (int y = 0; y < r.height; ++y)
-    for (int x = 0; x < r.width; ++x)
-      if (on_border(x, y) && mask.at<std::uint8_t>(y, x)) ++on_edge;
+  for (int y = 0; y < r.height; ++y) {
+    const auto* m = mask.ptr<std::uint8_t>(y);
+    if (y < kRing || y >= r.height - kRing) {
+      for (int x = 0; x < r.width; ++x) on_edge += m[x] != 0;
+    } else {
+      for (int x = 0; x < kRing; ++x) on_edge += m[x] != 0;
+      for (int x = r.width - kRing; x < r.width; ++x) on_edge += m[x] != 0;
+    }
+  }
   if (on_edge > 3) {  // the silhouette runs out of the window
     clipped = true;
     return std::nullopt;

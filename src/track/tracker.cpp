@@ -13,6 +13,7 @@
 #include <deque>
 #include <limits>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "deptrack/core/error.hpp"
 
@@ -113,6 +114,18 @@ struct Tracker::Impl {
   std::int64_t last_silhouette_frame = 0;
 
   std::vector<Tentative> tentatives;
+  // Hypotheses started from the background model's silhouettes (stamped at
+  // their frame's time, not at a pair's midpoint).
+  std::vector<Tentative> sil_tentatives;
+
+  // Background model (TrackerOptions::background), at 1/scale resolution.
+  cv::Mat bg_small, bg_model, bg_diff, bg_abs, bg_fg, bg_update, bg_labels, bg_stats, bg_cents;
+  int bg_frames = 0;
+  std::int64_t bg_updates = 0;
+  std::vector<Blob> sil_candidates;
+
+  // Measured centroid noise, per kind of measurement.
+  CentroidNoise sil_noise, blob_noise;
 
   void Check(const video::Frame& f) const {
     if (f.plane.empty() || f.plane.type() != CV_8UC1) {
@@ -145,11 +158,23 @@ struct Tracker::Impl {
   }
 
   double R() const { return opts.measurement_noise_px; }
+  // Reported noise: the measured one, bounded below, or 0 (unknown).
+  double Reported(const CentroidNoise& n) const {
+    if (!opts.measured_noise || n.sigma_px() <= 0) return 0.0;
+    return std::max(opts.min_noise_px, n.sigma_px());
+  }
+  // The Kalman measurement noise: the measured one once known.
+  double MeasuredR(const CentroidNoise& n) const {
+    const double r = Reported(n);
+    return r > 0 ? r : opts.measurement_noise_px;
+  }
+  // Successive measurements further apart than this restart the noise's triple.
+  double NoiseGapS() const { return 3.5 * FramePeriodS(); }
   // A difference blob's centroid wanders with the blob's size: for a
   // resolved aircraft the lobes at its ends change shape from pair to pair
   // (the silhouette, not this, is what the track reports).
   double R(const Blob& b) const {
-    return std::max(opts.measurement_noise_px,
+    return std::max(MeasuredR(blob_noise),
                     kBlobCentroidFraction * std::max(b.bbox.width, b.bbox.height));
   }
   static constexpr double kBlobCentroidFraction = 0.03;
@@ -177,7 +202,8 @@ struct Tracker::Impl {
   io::Observation2d Coast(const Past& cur, TimeNs t, const PixelKalman& f) const {
     if (!opts.silhouette) return Observation(t, cur.index, f.position_px(), nullptr);
     return Observation(cur.utc, cur.index,
-                       f.position_px() + f.velocity_px_s() * ToSeconds(cur.utc - t), nullptr);
+                       f.position_px() + f.velocity_px_s() * ToSeconds(cur.utc - f.time()),
+                       nullptr);
   }
 
   // A box touching the image edge: its blob may go on outside the image,
@@ -215,6 +241,9 @@ struct Tracker::Impl {
     o.area_px = sil.area_px;
     o.bbox = sil.bbox;
     o.state = io::DetectionState::kDetected;
+    sil_noise.Add(cur.utc, sil.px, NoiseGapS());
+    o.sigma_px = Reported(sil_noise);
+    ++stats.silhouette_detections;
     return o;
   }
 
@@ -222,11 +251,11 @@ struct Tracker::Impl {
   // difference breaks into the lobes of its nose, wings and tail), look for
   // the silhouette itself where the last one was, moved to the prediction.
   // Accepted inside the gate and at a consistent size; the Kalman filter is
-  // updated with it moved back to the pair's time.
-  std::optional<io::Observation2d> SilhouetteAtPrediction(const Past& cur, TimeNs t,
+  // updated with it moved back to the filter's time.
+  std::optional<io::Observation2d> SilhouetteAtPrediction(const Past& cur,
                                                           const PixelKalman& pred) {
     if (!opts.silhouette || last_silhouette_area_px <= 0) return std::nullopt;
-    const double lead_s = ToSeconds(cur.utc - t);
+    const double lead_s = ToSeconds(cur.utc - pred.time());
     const auto box = LastSilhouetteAt(cur, pred.position_px() + pred.velocity_px_s() * lead_s);
     if (!box) return std::nullopt;
     const auto sil = MeasureSilhouetteIn(cur, *box);
@@ -268,7 +297,148 @@ struct Tracker::Impl {
         return CutByEdge(sil->bbox) ? coast() : SilhouetteObservation(cur, *sil);
       if (std::max(blob.bbox.width, blob.bbox.height) > kPointLikePx) return coast();
     }
-    return CutByEdge(blob.bbox) ? coast() : Observation(t, cur.index, blob.px, &blob);
+    if (CutByEdge(blob.bbox)) return coast();
+    io::Observation2d o = Observation(t, cur.index, blob.px, &blob);
+    blob_noise.Add(t, blob.px, NoiseGapS());
+    o.sigma_px = Reported(blob_noise);
+    return o;
+  }
+
+  // The silhouette path of a running track: the last silhouette's box moved
+  // to the prediction at the newer frame's time, measured in that frame
+  // alone; accepted inside the gate and at a consistent size.
+  std::optional<io::Observation2d> FollowSilhouette(const Past& cur, double period_s) {
+    if (!opts.silhouette || !opts.silhouette_follow || last_silhouette.empty() ||
+        last_silhouette_area_px <= 0 ||
+        std::max(last_silhouette.width, last_silhouette.height) <= kPointLikePx) {
+      return std::nullopt;
+    }
+    const PixelKalman pred = kf.Predicted(cur.utc, Q());
+    if (!image.Contains(pred.position_px())) return std::nullopt;
+    const auto box = LastSilhouetteAt(cur, pred.position_px());
+    if (!box) return std::nullopt;
+    const auto sil = MeasureSilhouetteIn(cur, *box);
+    if (!sil || CutByEdge(sil->bbox)) return std::nullopt;
+    const double ratio = sil->area_px / last_silhouette_area_px;
+    if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return std::nullopt;
+    const double r = MeasuredR(sil_noise);
+    if (pred.Mahalanobis2(sil->px, r) > opts.gate_chi2) return std::nullopt;
+    kf = pred;
+    kf.Update(sil->px, r);
+    misses = coast_run = 0;
+    ++stats.detections;
+    const io::Observation2d obs = SilhouetteObservation(cur, *sil);
+    small_run = sil->area_px < opts.end_area_px ? small_run + 1 : 0;
+    if (small_run >= opts.end_frames) {
+      Drop();  // the aircraft faded below end_area_px
+    } else {
+      AdaptGap(period_s);
+    }
+    return obs;
+  }
+
+  int BackgroundScale() const {
+    return std::clamp(std::min({opts.background_scale, image.width / 8, image.height / 8}), 1,
+                      opts.background_scale);
+  }
+  bool BackgroundReady() const {
+    return opts.background && opts.silhouette && bg_frames >= opts.background_warmup_frames;
+  }
+
+  // Decimates the frame, finds its foreground against the model (after
+  // removing the frame-wide offset) and blends the rest into the model.
+  // While tracking only every 4th frame is used (the model is not needed
+  // then, only kept fresh), and the track's window is never blended in.
+  void UpdateBackground(const Past& cur) {
+    if (!opts.background || !opts.silhouette) return;
+    if (tracking && cur.index % 4 != 0) return;
+    const int s = BackgroundScale();
+    const cv::Size small(image.width / s, image.height / s);
+    cv::resize(cur.plane(cv::Rect(0, 0, small.width * s, small.height * s)), bg_small, small, 0, 0,
+               cv::INTER_AREA);
+    if (bg_model.empty()) {
+      bg_small.convertTo(bg_model, CV_32F);
+      bg_frames = 1;
+      return;
+    }
+    ++bg_frames;
+    ++bg_updates;
+    cv::subtract(bg_small, bg_model, bg_diff, cv::noArray(), CV_32F);
+    // The frame-wide offset (exposure, a thin cloud over everything): the
+    // mean difference over the pixels that are not far from the plain mean.
+    const double thr = opts.background_diff_gray;
+    const double mean0 = cv::mean(bg_diff)[0];
+    cv::absdiff(bg_diff, cv::Scalar(mean0), bg_abs);
+    cv::compare(bg_abs, cv::Scalar(thr), bg_update, cv::CMP_LT);
+    const double offset = cv::countNonZero(bg_update) > 0 ? cv::mean(bg_diff, bg_update)[0] : mean0;
+    cv::absdiff(bg_diff, cv::Scalar(offset), bg_abs);
+    cv::compare(bg_abs, cv::Scalar(thr), bg_fg, cv::CMP_GE);
+    cv::compare(bg_abs, cv::Scalar(thr), bg_update, cv::CMP_LT);
+    if (bg_updates % 16 == 0) bg_update.setTo(255);
+    if (tracking) {
+      io::PixelBox b = last_silhouette.empty() ? last_blob.bbox : last_silhouette;
+      const int grow = std::max(b.width, b.height) / 2 + opts.silhouette_margin_px;
+      const cv::Rect w((b.x - grow) / s, (b.y - grow) / s, (b.width + 2 * grow) / s + 2,
+                       (b.height + 2 * grow) / s + 2);
+      bg_update(w & cv::Rect(0, 0, small.width, small.height)).setTo(0);
+    }
+    cv::accumulateWeighted(bg_small, bg_model, opts.background_rate, bg_update);
+  }
+
+  // Acquisition candidates from the background model: foreground parts of
+  // at least background_min_area_px in the start region, re-measured as
+  // silhouettes in the frame (clean, wholly inside the image).
+  const std::vector<Blob>& SilhouetteCandidates(const Past& cur) {
+    sil_candidates.clear();
+    if (!BackgroundReady() || bg_fg.empty()) return sil_candidates;
+    const int s = BackgroundScale();
+    const cv::Rect small_rect(0, 0, bg_fg.cols, bg_fg.rows);
+    const cv::Rect region =
+        cv::Rect(start_rect.x / s, start_rect.y / s, (start_rect.width + s - 1) / s,
+                 (start_rect.height + s - 1) / s) &
+        small_rect;
+    if (region.empty()) return sil_candidates;
+    const int n =
+        cv::connectedComponentsWithStats(bg_fg(region), bg_labels, bg_stats, bg_cents, 8, CV_32S);
+    constexpr int kMaxParts = 8;             // measured, largest first: the cost stays bounded
+    std::vector<std::pair<int, int>> parts;  // (area, label)
+    for (int l = 1; l < n; ++l) {
+      const double area = static_cast<double>(bg_stats.at<int>(l, cv::CC_STAT_AREA)) * s * s;
+      if (area < opts.background_min_area_px) continue;
+      if (area > opts.max_area_px) {
+        ++stats.rejected_candidates;
+        continue;
+      }
+      parts.emplace_back(bg_stats.at<int>(l, cv::CC_STAT_AREA), l);
+    }
+    std::sort(parts.begin(), parts.end(), std::greater<>());
+    if (parts.size() > kMaxParts) {
+      stats.rejected_candidates += static_cast<std::int64_t>(parts.size() - kMaxParts);
+      parts.resize(kMaxParts);
+    }
+    for (const auto& [area, l] : parts) {
+      const io::PixelBox box{(region.x + bg_stats.at<int>(l, cv::CC_STAT_LEFT)) * s,
+                             (region.y + bg_stats.at<int>(l, cv::CC_STAT_TOP)) * s,
+                             bg_stats.at<int>(l, cv::CC_STAT_WIDTH) * s,
+                             bg_stats.at<int>(l, cv::CC_STAT_HEIGHT) * s};
+      const auto sil = MeasureSilhouetteIn(cur, box);
+      // The silhouette must hold the foreground part (to a model pixel):
+      // a part of the silhouette measured in a window that cuts it is not.
+      const cv::Rect part(box.x + s, box.y + s, std::max(1, box.width - 2 * s),
+                          std::max(1, box.height - 2 * s));
+      if (!sil || CutByEdge(sil->bbox) || sil->area_px < opts.background_min_area_px / 2 ||
+          (part & cv::Rect(sil->bbox.x, sil->bbox.y, sil->bbox.width, sil->bbox.height)) != part) {
+        ++stats.rejected_candidates;
+        continue;
+      }
+      Blob b;
+      b.px = sil->px;
+      b.area_px = sil->area_px;
+      b.bbox = sil->bbox;
+      sil_candidates.push_back(b);
+    }
+    stats.background_candidates += static_cast<std::int64_t>(sil_candidates.size());
+    return sil_candidates;
   }
 
   // The blob is the size of the track's recent blobs (area, and box within
@@ -303,7 +473,11 @@ struct Tracker::Impl {
     k = opts.frame_gap;
     misses = coast_run = small_run = 0;
     last_silhouette = {};
+    last_silhouette_area_px = 0;
     tentatives.clear();
+    sil_tentatives.clear();
+    sil_noise.Reset();
+    blob_noise.Reset();
   }
 
   bool LooksLikeAircraft(const PixelKalman& f, double period_s) const {
@@ -346,6 +520,7 @@ struct Tracker::Impl {
     ++stats.frames;
     ring.push_back({f.index, f.utc, f.plane, SparseMean(f.plane, opts.illumination_grid_step_px)});
     while (static_cast<int>(ring.size()) > opts.frame_gap_max + 1) ring.pop_front();
+    UpdateBackground(ring.back());
     if (ring.size() < 2) return std::nullopt;
 
     const int gap = std::min(k, static_cast<int>(ring.size()) - 1);
@@ -362,6 +537,12 @@ struct Tracker::Impl {
   std::optional<io::Observation2d> Track(const Past& cur, const Past& old, TimeNs t, bool jumped,
                                          double offset_gray) {
     const double period_s = FramePeriodS();
+    if (auto obs = FollowSilhouette(cur, period_s)) {
+      // The silhouette is measured in one frame: the pair's illumination
+      // change does not touch it (the pair is still counted as skipped).
+      if (jumped) ++stats.illumination_skips;
+      return obs;
+    }
     const double span_s = ToSeconds(cur.utc - old.utc);
     const PixelKalman pred = kf.Predicted(t, Q());
     if (!image.Contains(pred.position_px())) {
@@ -394,6 +575,9 @@ struct Tracker::Impl {
       return Coast(cur, t, pred);
     }
 
+    // A filter last updated by a silhouette is at the previous frame's
+    // time, after this pair's midpoint: blob centroids are moved there.
+    const Eigen::Vector2d lag_px = pred.velocity_px_s() * ToSeconds(pred.time() - t);
     int best = -1;
     double best_d2 = std::numeric_limits<double>::infinity();
     for (std::size_t i = 0; i < res->blobs.size(); ++i) {
@@ -401,7 +585,7 @@ struct Tracker::Impl {
       if (b.area_px < opts.track_min_area_px || b.area_px > opts.max_area_px) continue;
       if (std::abs(b.balance) > opts.max_lobe_imbalance) continue;
       if (!SizeConsistent(b)) continue;
-      const double d2 = pred.Mahalanobis2(b.px, R(b));
+      const double d2 = pred.Mahalanobis2(b.px + lag_px, R(b));
       if (d2 <= opts.gate_chi2 && d2 < best_d2) {
         best_d2 = d2;
         best = static_cast<int>(i);
@@ -410,7 +594,7 @@ struct Tracker::Impl {
     stats.rejected_candidates += static_cast<std::int64_t>(res->blobs.size()) - (best >= 0 ? 1 : 0);
     kf = pred;
     if (best < 0) {
-      if (auto obs = SilhouetteAtPrediction(cur, t, pred)) return obs;
+      if (auto obs = SilhouetteAtPrediction(cur, pred)) return obs;
       ++coast_run;
       if (++misses > opts.max_coast_frames + k) {
         Drop();
@@ -421,7 +605,7 @@ struct Tracker::Impl {
     }
 
     const Blob blob = res->blobs[static_cast<std::size_t>(best)];
-    kf.Update(blob.px, R(blob));
+    kf.Update(blob.px + lag_px, R(blob));
     last_blob = blob;
     area_smoothed_px = area_smoothed_px <= 0
                            ? blob.area_px
@@ -438,8 +622,9 @@ struct Tracker::Impl {
     return obs;
   }
 
-  void Confirm(const Tentative& tent) {
+  void Confirm(const Tentative tent) {  // a copy: the hypotheses are cleared
     tentatives.clear();
+    sil_tentatives.clear();
     tracking = true;
     kf = tent.kf;
     last_blob = tent.last;
@@ -450,8 +635,111 @@ struct Tracker::Impl {
     ++stats.detections;
   }
 
+  // Associates the candidates measured at time t with the hypotheses, best
+  // χ² first (a pairing must pass the gate and imply an aircraft-like
+  // speed), and returns the index of one that is now confirmed (M of N hits
+  // and aircraft-like motion), or −1; then hypotheses that can no longer
+  // reach M hits go and unused candidates start new ones.
+  int Associate(std::vector<Tentative>& tents, const std::vector<const Blob*>& candidates, TimeNs t,
+                double period_s) {
+    struct Pair {
+      double d2;
+      std::size_t tentative, candidate;
+    };
+    std::vector<Pair> pairs;
+    std::vector<PixelKalman> preds;
+    preds.reserve(tents.size());
+    for (std::size_t ti = 0; ti < tents.size(); ++ti) {
+      const Tentative& tent = tents[ti];
+      preds.push_back(tent.kf.Predicted(t, Q()));
+      const double frames = std::max(1e-9, ToSeconds(t - tent.last_t) / period_s);
+      for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
+        const double d2 = preds[ti].Mahalanobis2(candidates[ci]->px, R());
+        const double speed = (candidates[ci]->px - tent.last.px).norm() / frames;
+        if (d2 <= opts.gate_chi2 && speed <= opts.max_speed_px_per_frame) {
+          pairs.push_back({d2, ti, ci});
+        }
+      }
+    }
+    std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.d2 < b.d2; });
+    std::vector<int> assigned(tents.size(), -1);
+    std::vector<bool> used(candidates.size(), false);
+    for (const Pair& p : pairs) {
+      if (assigned[p.tentative] >= 0 || used[p.candidate]) continue;
+      assigned[p.tentative] = static_cast<int>(p.candidate);
+      used[p.candidate] = true;
+    }
+
+    int confirmed = -1;
+    for (std::size_t ti = 0; ti < tents.size(); ++ti) {
+      Tentative& tent = tents[ti];
+      tent.kf = preds[ti];
+      tent.history <<= 1;
+      ++tent.age_frames;
+      if (assigned[ti] < 0) continue;
+      const Blob& b = *candidates[static_cast<std::size_t>(assigned[ti])];
+      tent.kf.Update(b.px, R());
+      tent.history |= 1u;
+      tent.last = b;
+      tent.last_t = t;
+      if (Hits(tent.history, opts.confirm_window) >= opts.confirm_hits &&
+          LooksLikeAircraft(tent.kf, period_s)) {
+        if (confirmed < 0 || Hits(tent.history, opts.confirm_window) >
+                                 Hits(tents[confirmed].history, opts.confirm_window)) {
+          confirmed = static_cast<int>(ti);
+        }
+      }
+    }
+    if (confirmed >= 0) return confirmed;
+
+    // A hypothesis that can no longer reach M hits within N frames goes.
+    // It counts as a rejected candidate: its blobs did not move like an
+    // aircraft.
+    stats.rejected_candidates += std::erase_if(tents, [&](const Tentative& tent) {
+      const int span = std::min(tent.age_frames, opts.confirm_window);
+      const int misses_in_window = span - Hits(tent.history, opts.confirm_window);
+      return misses_in_window > opts.confirm_window - opts.confirm_hits;
+    });
+    const double velocity_sigma_px_s = 0.5 * opts.max_speed_px_per_frame / period_s;
+    for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
+      if (used[ci]) continue;
+      if (static_cast<int>(tents.size()) >= opts.max_tentatives) {
+        ++stats.rejected_candidates;
+        continue;
+      }
+      Tentative tent;
+      tent.kf = PixelKalman(t, candidates[ci]->px, R(), velocity_sigma_px_s);
+      tent.last = *candidates[ci];
+      tent.last_t = t;
+      tents.push_back(tent);
+    }
+    return -1;
+  }
+
   std::optional<io::Observation2d> Acquire(const Past& cur, const Past& old, TimeNs t, bool jumped,
                                            double offset_gray) {
+    const double period_s = FramePeriodS();
+    // The silhouette path: foreground against the background model (which
+    // removes the frame-wide offset itself), at the newer frame's time.
+    if (BackgroundReady()) {
+      std::vector<const Blob*> sil;
+      for (const Blob& b : SilhouetteCandidates(cur)) sil.push_back(&b);
+      const int confirmed = Associate(sil_tentatives, sil, cur.utc, period_s);
+      if (confirmed >= 0) {
+        const Tentative tent = sil_tentatives[static_cast<std::size_t>(confirmed)];
+        Confirm(tent);
+        area_smoothed_px = 0;  // a difference blob is not the silhouette's size
+        small_run = 0;
+        Silhouette s;
+        s.px = tent.last.px;
+        s.area_px = tent.last.area_px;
+        s.bbox = tent.last.bbox;
+        const io::Observation2d obs = SilhouetteObservation(cur, s);
+        AdaptGap(period_s);
+        return obs;
+      }
+    }
+
     // An illumination change would appear as blobs everywhere: the frame
     // pair is skipped and the tentative tracks neither gain nor lose.
     if (jumped) {
@@ -467,95 +755,24 @@ struct Tracker::Impl {
       ++stats.illumination_skips;
       return std::nullopt;
     }
-    const double period_s = FramePeriodS();
 
+    // A blob cut by the image edge is not a measurement (its centroid is
+    // biased inward): it neither starts nor confirms a hypothesis.
     std::vector<const Blob*> candidates;
     for (const Blob& b : res.blobs) {
-      if (b.area_px >= opts.acquire_min_area_px && b.area_px <= opts.max_area_px) {
+      if (b.area_px >= opts.acquire_min_area_px && b.area_px <= opts.max_area_px &&
+          !CutByEdge(b.bbox)) {
         candidates.push_back(&b);
       } else {
         ++stats.rejected_candidates;
       }
     }
-
-    // Associate candidates with tentative tracks, best χ² first; a pairing
-    // must pass the gate and imply an aircraft-like speed.
-    struct Pair {
-      double d2;
-      std::size_t tentative, candidate;
-    };
-    std::vector<Pair> pairs;
-    std::vector<PixelKalman> preds;
-    preds.reserve(tentatives.size());
-    for (std::size_t ti = 0; ti < tentatives.size(); ++ti) {
-      const Tentative& tent = tentatives[ti];
-      preds.push_back(tent.kf.Predicted(t, Q()));
-      const double frames = std::max(1e-9, ToSeconds(t - tent.last_t) / period_s);
-      for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
-        const double d2 = preds[ti].Mahalanobis2(candidates[ci]->px, R());
-        const double speed = (candidates[ci]->px - tent.last.px).norm() / frames;
-        if (d2 <= opts.gate_chi2 && speed <= opts.max_speed_px_per_frame) {
-          pairs.push_back({d2, ti, ci});
-        }
-      }
-    }
-    std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.d2 < b.d2; });
-    std::vector<int> assigned(tentatives.size(), -1);
-    std::vector<bool> used(candidates.size(), false);
-    for (const Pair& p : pairs) {
-      if (assigned[p.tentative] >= 0 || used[p.candidate]) continue;
-      assigned[p.tentative] = static_cast<int>(p.candidate);
-      used[p.candidate] = true;
-    }
-
-    int confirmed = -1;
-    for (std::size_t ti = 0; ti < tentatives.size(); ++ti) {
-      Tentative& tent = tentatives[ti];
-      tent.kf = preds[ti];
-      tent.history <<= 1;
-      ++tent.age_frames;
-      if (assigned[ti] < 0) continue;
-      const Blob& b = *candidates[static_cast<std::size_t>(assigned[ti])];
-      tent.kf.Update(b.px, R());
-      tent.history |= 1u;
-      tent.last = b;
-      tent.last_t = t;
-      if (Hits(tent.history, opts.confirm_window) >= opts.confirm_hits &&
-          LooksLikeAircraft(tent.kf, period_s)) {
-        if (confirmed < 0 || Hits(tent.history, opts.confirm_window) >
-                                 Hits(tentatives[confirmed].history, opts.confirm_window)) {
-          confirmed = static_cast<int>(ti);
-        }
-      }
-    }
-
+    const int confirmed = Associate(tentatives, candidates, t, period_s);
     if (confirmed >= 0) {
       Confirm(tentatives[static_cast<std::size_t>(confirmed)]);
       const io::Observation2d obs = Detection(cur, t, last_blob);
       AdaptGap(period_s);
       return obs;
-    }
-
-    // A hypothesis that can no longer reach M hits within N frames goes.
-    // It counts as a rejected candidate: its blobs did not move like an
-    // aircraft.
-    stats.rejected_candidates += std::erase_if(tentatives, [&](const Tentative& tent) {
-      const int span = std::min(tent.age_frames, opts.confirm_window);
-      const int misses_in_window = span - Hits(tent.history, opts.confirm_window);
-      return misses_in_window > opts.confirm_window - opts.confirm_hits;
-    });
-    const double velocity_sigma_px_s = 0.5 * opts.max_speed_px_per_frame / period_s;
-    for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
-      if (used[ci]) continue;
-      if (static_cast<int>(tentatives.size()) >= opts.max_tentatives) {
-        ++stats.rejected_candidates;
-        continue;
-      }
-      Tentative tent;
-      tent.kf = PixelKalman(t, candidates[ci]->px, R(), velocity_sigma_px_s);
-      tent.last = *candidates[ci];
-      tent.last_t = t;
-      tentatives.push_back(tent);
     }
     return std::nullopt;
   }

@@ -63,7 +63,12 @@ struct PipelineOptions {
   // the track); an observation older than what was already fused is then
   // dropped and counted. Zero waits forever (replay: strict time order).
   std::chrono::milliseconds max_merge_wait{0};
-  double pixel_sigma_px = 0.5;  // σ of a detected centroid, pixels, for fusion
+  // Floor of the σ of a detected centroid given to fusion, pixels: the
+  // tracker's measured σ (Observation2d::sigma_px) is used where larger. The
+  // floor also covers what the motion model does not (a departure's
+  // acceleration between frames), which a measured σ of a few hundredths of
+  // a pixel would not.
+  double pixel_sigma_px = 0.5;
   fusion::FilterOptions fusion;
   std::string Validate() const;  // empty when valid, else names the field
 };

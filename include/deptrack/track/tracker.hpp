@@ -6,6 +6,11 @@
 // window, gates candidates and coasts through short losses. A track is only
 // confirmed after M of N consistent detections, so birds, grass and noise do
 // not start one; a global illumination jump is detected and coasted over.
+// A large, slow target (hundreds of pixels, creeping a fraction of a pixel
+// per frame) leaves almost no difference: it is found as foreground against
+// a background model of the static scene and followed as its silhouette
+// (TrackerOptions::background, silhouette_follow). Each detection carries
+// the centroid noise the tracker measures (Observation2d::sigma_px).
 //
 // Timing: the centroid of a difference image lies between the aircraft's
 // positions in the two frames compared, so every observation is stamped at
@@ -117,6 +122,41 @@ struct TrackerOptions {
   double silhouette_sigma = 4.0;        // threshold, noise sigmas of the border
   int silhouette_margin_px = 8;         // window = blob box ± this
   double silhouette_min_area_px = 6.0;  // smaller silhouettes fall back
+  // While tracking a resolved target (its last silhouette wider or taller
+  // than 12 px), measure the silhouette first, where the last one was moved
+  // to the prediction, stamped at the newer frame; the difference blob is
+  // used only when that fails. A target creeping 0.1 px per frame leaves no
+  // usable difference even k = frame_gap_max frames apart.
+  bool silhouette_follow = true;
+
+  // --- Background model (acquisition of large, slow targets) ---------------
+  // A model of the static scene, kept at 1/background_scale of the image
+  // resolution (area-averaged) and blended with each frame at
+  // background_rate where the frame matches it (foreground and the track's
+  // window are not blended in; every 16th update blends all of the frame
+  // outside the track's window, so a lasting change of the scene is
+  // absorbed within ~16/background_rate frames). A frame's departure from
+  // it beyond background_diff_gray (after removing the frame-wide mean
+  // offset: illumination changes) is foreground; a foreground part of at
+  // least background_min_area_px full-image pixels inside the start region
+  // is re-measured as a silhouette and becomes a candidate of the same M-of-N
+  // and motion checks as a difference blob (a stationary object, a bird, a
+  // cloud edge or a shake do not move like an aircraft through N frames).
+  bool background = true;
+  int background_scale = 4;
+  double background_rate = 0.02;
+  int background_diff_gray = 20;
+  double background_min_area_px = 400.0;
+  int background_warmup_frames = 8;  // frames before the model is used
+
+  // --- Measured centroid noise -----------------------------------------------
+  // With this on, the centroid noise is measured online from the second
+  // differences of successive detections of one kind (silhouette or
+  // difference blob; robust running estimate), reported per observation in
+  // sigma_px (never below min_noise_px) and used as the Kalman measurement
+  // noise once known; measurement_noise_px is the value until then.
+  bool measured_noise = true;
+  double min_noise_px = 0.02;
 
   // --- Kalman filter (per axis: position, velocity; pixels, seconds) --------
   double accel_noise_px_s2 = 20.0;    // white-acceleration density: q = value², px²/s³
@@ -167,13 +207,15 @@ TrackerOptions TrackerOptionsFromText(const std::string& text, const std::string
 
 // Counters since construction. Thread-compatible value.
 struct TrackerStats {
-  std::int64_t frames = 0;               // frames given to Process
-  std::int64_t detections = 0;           // kDetected observations emitted
-  std::int64_t coasted = 0;              // kCoasting observations emitted
-  std::int64_t tracks_started = 0;       // confirmed tracks
-  std::int64_t tracks_dropped = 0;       // tracks ended (misses, small blob, left the image)
-  std::int64_t rejected_candidates = 0;  // blobs refused (area, gate, motion, capacity)
-  std::int64_t illumination_skips = 0;   // frame pairs skipped for an illumination change
+  std::int64_t frames = 0;                 // frames given to Process
+  std::int64_t detections = 0;             // kDetected observations emitted
+  std::int64_t coasted = 0;                // kCoasting observations emitted
+  std::int64_t tracks_started = 0;         // confirmed tracks
+  std::int64_t tracks_dropped = 0;         // tracks ended (misses, small blob, left the image)
+  std::int64_t rejected_candidates = 0;    // blobs refused (area, gate, motion, capacity)
+  std::int64_t illumination_skips = 0;     // frame pairs skipped for an illumination change
+  std::int64_t silhouette_detections = 0;  // kDetected observations measured as silhouettes
+  std::int64_t background_candidates = 0;  // acquisition candidates from the background model
 };
 
 // ---------------------------------------------------------------------------
@@ -280,6 +322,30 @@ class PixelKalman {
   TimeNs t_ = 0;
   Eigen::Vector2d x_{0, 0}, y_{0, 0};  // (position, velocity) of each axis
   Eigen::Matrix2d px_cov_ = Eigen::Matrix2d::Identity(), py_cov_ = Eigen::Matrix2d::Identity();
+};
+
+// Online one-sigma noise of a sequence of position measurements of a target
+// moving at near-constant velocity: each three successive measurements give
+// a second divided difference whose variance is σ² times a known factor of
+// their time spacing; the robust running mean of its square (values beyond
+// 9× the current estimate are clipped there) divided by that factor is σ².
+// A measurement more than max_gap_s after the previous restarts the triple
+// (the estimate is kept). Value type.
+class CentroidNoise {
+ public:
+  void Add(TimeNs t, const Eigen::Vector2d& px, double max_gap_s);
+  void Reset() { *this = CentroidNoise{}; }
+  int samples() const { return samples_; }
+  // One-sigma noise per axis, pixels (0 until kMinSamples samples).
+  double sigma_px() const;
+  static constexpr int kMinSamples = 6;
+
+ private:
+  int have_ = 0;  // measurements in the current triple (0..2)
+  TimeNs t_[2] = {0, 0};
+  Eigen::Vector2d p_[2] = {{0, 0}, {0, 0}};
+  int samples_ = 0;
+  double var_ = 0;  // running estimate of σ²
 };
 
 // The gap k for the next frame: one step towards keeping the predicted
