@@ -360,5 +360,107 @@ TEST(CalibrationFileTest, SaveRefusesACalibrationItCouldNotReadBack) {
   EXPECT_THROW(SaveCalibration(path, cal), InputError);
 }
 
+// A calibration with a full [covariance] over three parameters and the
+// clock offset, consistent with its [sigma].
+CameraCalibration WithCovariance() {
+  CameraCalibration cal = RandomCalibration(4);
+  cal.preferred = ModelKind::kPinhole;
+  Eigen::Matrix4d a;
+  a << 0.3, 0.0, 0.0, 0.0, 0.1, 2e-3, 0.0, 0.0, -0.05, 1e-4, 1.5, 0.0, 0.0, 0.0, 0.0, 1e-3;
+  const Eigen::Matrix4d c = a * a.transpose();
+  cal.covariance.parameters = {"east_m", "yaw_deg", "focal_px", "clock_offset_s"};
+  cal.covariance.matrix = c;
+  cal.sigma = {{"east_m", std::sqrt(c(0, 0))},
+               {"yaw_deg", std::sqrt(c(1, 1))},
+               {"focal_px", std::sqrt(c(2, 2))}};
+  cal.fit.clock_offset_sigma_s = std::sqrt(c(3, 3));
+  return cal;
+}
+
+TEST(CalibrationFileTest, CovarianceRoundTripsBitExactAndFeedsTheModelCovariance) {
+  const CameraCalibration cal = WithCovariance();
+  const CameraCalibration back = CalibrationFromToml(CalibrationToToml(cal), "c.toml");
+  ExpectSame(cal, back);
+  ASSERT_EQ(back.covariance.parameters, cal.covariance.parameters);
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c)
+      EXPECT_SAME_BITS(back.covariance.matrix(r, c), cal.covariance.matrix(r, c));
+  bool full = false;
+  const Eigen::MatrixXd m = back.ModelCovarianceWithClock(&full);
+  EXPECT_TRUE(full);
+  ASSERT_EQ(m.rows(), 12);
+  // east_m (0), yaw_deg (3), focal_px (6), clock (11).
+  EXPECT_DOUBLE_EQ(m(0, 3), cal.covariance.matrix(0, 1));
+  EXPECT_DOUBLE_EQ(m(3, 6), cal.covariance.matrix(1, 2));
+  EXPECT_DOUBLE_EQ(m(11, 11), cal.covariance.matrix(3, 3));
+  EXPECT_EQ(m(1, 1), 0.0);  // north_m: no σ anywhere
+}
+
+TEST(CalibrationFileTest, WithoutCovarianceTheSigmaDiagonalIsUsed) {
+  CameraCalibration cal = WithCovariance();
+  cal.covariance = {};
+  const CameraCalibration back = CalibrationFromToml(CalibrationToToml(cal), "c.toml");
+  EXPECT_TRUE(back.covariance.empty());
+  bool full = true;
+  const Eigen::MatrixXd m = back.ModelCovarianceWithClock(&full);
+  EXPECT_FALSE(full);
+  EXPECT_DOUBLE_EQ(m(0, 0), cal.sigma.at("east_m") * cal.sigma.at("east_m"));
+  EXPECT_DOUBLE_EQ(m(3, 3), cal.sigma.at("yaw_deg") * cal.sigma.at("yaw_deg"));
+  EXPECT_DOUBLE_EQ(m(11, 11), cal.fit.clock_offset_sigma_s * cal.fit.clock_offset_sigma_s);
+  EXPECT_EQ(m(0, 3), 0.0);
+}
+
+TEST(CalibrationFileTest, BadCovarianceIsRefusedNamingTheKey) {
+  const std::string v = CalibrationToToml(WithCovariance());
+  const auto replace = [&](const std::string& from, const std::string& to) {
+    std::string t = v;
+    const size_t at = t.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return at == std::string::npos ? t : t.replace(at, from.size(), to);
+  };
+  const size_t m0 = v.find("matrix = [\n  [") + std::strlen("matrix = [\n  [");
+  const std::string first = v.substr(m0, v.find(',', m0) - m0);
+  const struct {
+    const char* what;
+    std::string text;
+    const char* must_name;
+  } cases[] = {
+      {"unknown name", replace("\"focal_px\", \"clock", "\"zoom\", \"clock"),
+       "covariance.parameters"},
+      {"duplicate name", replace("\"focal_px\", \"clock", "\"east_m\", \"clock"),
+       "covariance.parameters"},
+      {"too few rows", replace("matrix = [\n", "matrix = [\n  [1.0, 0.0, 0.0, 0.0],\n"),
+       "covariance.matrix"},
+      {"not a number", replace("matrix = [\n  [" + first, "matrix = [\n  [\"x\""),
+       "covariance.matrix[0][0]"},
+      {"sigma disagrees", replace("matrix = [\n  [" + first, "matrix = [\n  [0.5"),
+       "covariance.matrix"},
+      {"not symmetric",
+       replace("matrix = [\n  [" + first + ", ", "matrix = [\n  [" + first + ", 0.5, "),
+       "covariance.matrix"},
+      {"missing matrix", replace("matrix = [", "matrixx = ["), "covariance.matrixx"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.what);
+    try {
+      CalibrationFromToml(c.text, kSource);
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(kSource), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(c.must_name), std::string::npos) << e.what();
+    }
+  }
+  // Not positive semi-definite: correlation beyond ±1 between east and yaw.
+  CameraCalibration cal = WithCovariance();
+  const double s01 = std::sqrt(cal.covariance.matrix(0, 0) * cal.covariance.matrix(1, 1));
+  cal.covariance.matrix(0, 1) = cal.covariance.matrix(1, 0) = 1.5 * s01;
+  try {
+    CalibrationToToml(cal);
+    FAIL() << "wrote a non-PSD covariance";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("positive semi-definite"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace deptrack::camera

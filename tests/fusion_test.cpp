@@ -7,19 +7,24 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <cmath>
+#include <numbers>
 #include <random>
 #include <set>
 #include <sstream>
 
 #include "deptrack/analysis/evaluate.hpp"
+#include "deptrack/camera/calibration_file.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/fusion/centroid.hpp"
 #include "deptrack/fusion/filter.hpp"
 #include "deptrack/fusion/output.hpp"
 #include "deptrack/plan/plan.hpp"
 #include "deptrack/sim/flight.hpp"
+#include "deptrack/sim/render.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/triangulate/output.hpp"
 #include "deptrack/triangulate/pairing.hpp"
+#include "deptrack/triangulate/systematic.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::fusion {
@@ -576,6 +581,77 @@ TEST(FusedCsv, WritesEveryStateWithPositionSigmaAndVelocity) {
   EXPECT_THROW(WriteFusedCsv((dir.path() / "no/such/dir/f.csv").string(), res.smoothed,
                              run.site.Frame(), run.site.Runway(), TimeBase::kUnixEpoch, "filtered"),
                InputError);
+}
+
+// The centroid model against the renderer's truth: the silhouette centroid
+// minus the projection of the trajectory point, per camera, for each type
+// along a KOKC departure (climbing, turning a little).
+TEST(CentroidModel, OffsetMatchesTheRenderedSilhouette) {
+  const site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  for (const char* type_name : {"seneca", "737"}) {
+    SCOPED_TRACE(type_name);
+    const sim::AircraftType type = sim::AircraftByName(type_name);
+    const CentroidModel model(type);
+    for (const char* cam_name : {"master", "remote"}) {
+      SCOPED_TRACE(cam_name);
+      const camera::Pinhole cam = plan::MakeNominalCamera(site, cam_name);
+      const camera::ImageSize size = plan::NominalImageSize(site, cam_name);
+      sim::RenderOptions ro;
+      ro.noise_sigma_gray = 0.0;
+      const sim::SceneRenderer renderer(cam, size, ro);
+      std::mt19937_64 rng(1);
+      int compared = 0;
+      double max_offset = 0.0;
+      for (double range : {1200.0, 2000.0, 3000.0}) {
+        // The centreline point at this range seen by the camera, 3 % climb,
+        // heading 5° off the runway.
+        const Eigen::Vector3d aim =
+            cam.BackProject(Eigen::Vector2d(size.width / 2.0, size.height / 2.0)).direction_enu;
+        Eigen::Vector3d p = cam.Center() + range * aim;
+        p.z() = 0.03 * range;
+        const double hdg = (183.0 + 5.0) * std::numbers::pi / 180.0;
+        const Eigen::Vector3d v(75.0 * std::sin(hdg), 75.0 * std::cos(hdg), 2.5);
+        sim::SceneState st;
+        st.aircraft = type;
+        st.pose = sim::AircraftPose{p, v, v};
+        const sim::RenderedFrame f = renderer.Render(st, rng);
+        if (!f.truth.visible || !f.truth.whole || !f.truth.reference_px) continue;
+        const auto o = model.OffsetPx(cam, p, v);
+        ASSERT_TRUE(o);
+        const Eigen::Vector2d truth = f.truth.centroid_px - *f.truth.reference_px;
+        max_offset = std::max(max_offset, truth.norm());
+        // Anti-aliased rendering (8 sub-rows per pixel row, coverage per
+        // pixel) against exact spans: up to 0.06 px for a Seneca 24 px wide.
+        EXPECT_NEAR((*o - truth).norm(), 0.0, 0.06 + 0.02 * truth.norm())
+            << "range " << range << ": model " << o->transpose() << ", rendered "
+            << truth.transpose();
+        ++compared;
+      }
+      EXPECT_GE(compared, 2);
+      EXPECT_GT(max_offset, 0.0);
+    }
+  }
+}
+
+// The fused states carry the systematic covariance on top of the filter's.
+TEST(StereoFilter, SystematicCovarianceIsAddedToEveryOutputState) {
+  const site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  std::vector<camera::CameraCalibration> cals;
+  for (const char* name : {"master", "remote"}) {
+    camera::CameraCalibration cal;
+    cal.name = name;
+    cal.image = plan::NominalImageSize(site, name);
+    cal.pinhole = plan::MakeNominalCamera(site, name).params();
+    cal.sigma = {{"yaw_deg", 0.01}, {"east_m", 0.3}};
+    cals.push_back(cal);
+  }
+  const triangulate::SystematicModel sys(cals, triangulate::UnknownTypeCentroidOffset());
+  const Eigen::Vector3d p(0.0, -2000.0, 60.0), v(0.0, -75.0, 2.0);
+  const Eigen::Matrix3d c = sys.Covariance(p, v, sys.ViewsSeeing(p));
+  // Yaw 0.01° at 2 km with a 145 m baseline: metres along-track.
+  EXPECT_GT(std::sqrt(c(1, 1)), 3.0);
+  EXPECT_LT(std::sqrt(c(1, 1)), 60.0);
+  EXPECT_EQ(sys.ViewsSeeing(p).size(), 2u);
 }
 
 }  // namespace

@@ -22,6 +22,7 @@
 #include "deptrack/triangulate/job.hpp"
 #include "deptrack/triangulate/output.hpp"
 #include "deptrack/triangulate/pairing.hpp"
+#include "deptrack/triangulate/systematic.hpp"
 #include "support/camera_harness.hpp"
 #include "support/support.hpp"
 
@@ -650,7 +651,9 @@ TEST(Job, TriangulatesASimulatedDepartureWithinItsStatedSigma) {
   const KokcRun run = MakeKokcRun();
   ASSERT_GT(run.tracks[0].obs.size(), 100u);
   ASSERT_GT(run.tracks[1].obs.size(), 100u);
-  const JobResult res = RunJob(run.cals, run.tracks, run.site, JobOptions{});
+  JobOptions jo;
+  jo.systematic_uncertainty = false;  // pixel noise only: the tracks are exact projections
+  const JobResult res = RunJob(run.cals, run.tracks, run.site, jo);
   EXPECT_EQ(res.summary.rows,
             static_cast<int>(run.tracks[0].obs.size() + run.tracks[1].obs.size()));
   EXPECT_GT(res.summary.points, 1000);
@@ -714,6 +717,185 @@ TEST(Job, CommandWritesThePointCsvAndExitsWithConfigErrorOnAFrameMismatch) {
 }
 
 }  // namespace job_test
+
+// --- Calibration covariance: propagated against Monte Carlo -----------------
+
+namespace systematic_test {
+
+// The KOKC nominal pair as calibrations with a full, correlated covariance
+// of realistic size (position 0.3 m, attitude 0.004–0.008°, focal 6 px,
+// principal point 3 px, k1 2e-3, clock 1 ms).
+std::vector<camera::CameraCalibration> CalibrationsWithCovariance(
+    const site::Site& site, camera::ModelKind model = camera::ModelKind::kPinhole) {
+  std::vector<camera::CameraCalibration> out;
+  std::mt19937_64 rng(77);
+  std::normal_distribution<double> n01;
+  for (const char* name : {"master", "remote"}) {
+    camera::CameraCalibration cal;
+    cal.name = name;
+    cal.image = plan::NominalImageSize(site, name);
+    cal.frame_origin = site.Frame().origin();
+    const camera::Pinhole cam = plan::MakeNominalCamera(site, name);
+    cal.pinhole = cam.params();
+    cal.dlt = camera::Dlt::FromPinhole(cam).matrix();
+    cal.preferred = model;
+    std::vector<std::string> names = cal.ModelParameterNames();
+    Eigen::VectorXd sd(12);
+    if (model == camera::ModelKind::kPinhole) {
+      sd << 0.3, 0.3, 0.3, 0.008, 0.006, 0.004, 6.0, 3.0, 3.0, 2e-3, 1e-4, 1e-3;
+    } else {
+      const std::vector<double> c = cal.ModelParameterValues();
+      for (int i = 0; i < 11; ++i) sd(i) = 2e-5 * std::abs(c[static_cast<size_t>(i)]) + 1e-12;
+      sd(11) = 1e-3;
+    }
+    // A random correlation matrix (B Bᵀ normalised), strongly correlated.
+    Eigen::MatrixXd b(12, 12);
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 12; ++j) b(i, j) = n01(rng);
+    Eigen::MatrixXd corr = b * b.transpose() + 0.5 * Eigen::MatrixXd::Identity(12, 12);
+    const Eigen::VectorXd d = corr.diagonal().cwiseSqrt().cwiseInverse();
+    corr = d.asDiagonal() * corr * d.asDiagonal();
+    const Eigen::MatrixXd cov = sd.asDiagonal() * corr * sd.asDiagonal();
+    names.push_back("clock_offset_s");
+    cal.covariance.parameters = names;
+    cal.covariance.matrix = cov;
+    for (int i = 0; i < 11; ++i) cal.sigma[names[static_cast<size_t>(i)]] = sd(i);
+    cal.fit.clock_offset_sigma_s = sd(11);
+    cal.provenance.created_utc = "2013-07-26T11:00:00Z";
+    out.push_back(cal);
+  }
+  return out;
+}
+
+// Draw calibrations from the stored covariance, triangulate the same
+// (exact) pixels with each, and compare the spread of the points with the
+// propagated covariance.
+void CheckAgainstMonteCarlo(camera::ModelKind model, const Eigen::Vector3d& p) {
+  const site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  const auto cals = CalibrationsWithCovariance(site, model);
+  // Round trip through the file format: the model reads what was written.
+  std::vector<camera::CameraCalibration> loaded;
+  for (const auto& c : cals)
+    loaded.push_back(camera::CalibrationFromToml(camera::CalibrationToToml(c), c.name + ".toml"));
+  const SystematicModel sys(loaded, CentroidOffset{});
+  ASSERT_TRUE(sys.FullCovariance(0));
+  std::vector<SystematicModel::ViewWeight> w = {{0, 0.5}, {1, 0.5}};
+  const Eigen::Matrix3d propagated = sys.CalibrationCovariance(p, Eigen::Vector3d::Zero(), w);
+  std::vector<std::unique_ptr<camera::Camera>> truth;
+  std::vector<Eigen::Vector2d> px;
+  for (const auto& c : loaded) {
+    truth.push_back(c.MakeCamera());
+    px.push_back(*truth.back()->Project(p));
+  }
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n01;
+  const int draws = 4000;
+  std::vector<Eigen::Vector3d> err;
+  for (int k = 0; k < draws; ++k) {
+    std::vector<std::unique_ptr<camera::Camera>> drawn;
+    std::vector<View> views;
+    for (size_t i = 0; i < loaded.size(); ++i) {
+      const Eigen::MatrixXd cov = loaded[i].ModelCovarianceWithClock().topLeftCorner(11, 11);
+      const Eigen::MatrixXd l = cov.llt().matrixL();
+      Eigen::VectorXd z(11);
+      for (int j = 0; j < 11; ++j) z(j) = n01(rng);
+      const Eigen::VectorXd dtheta = l * z;
+      std::vector<double> theta = loaded[i].ModelParameterValues();
+      for (int j = 0; j < 11; ++j) theta[static_cast<size_t>(j)] += dtheta(j);
+      drawn.push_back(loaded[i].MakeCameraWith(theta));
+      views.push_back({drawn.back().get(), px[i], 0.5, loaded[i].name});
+    }
+    const Estimate e = Triangulate(views, Method::kOptimal);
+    // A calibration error of a pixel or more is "inconsistent" against the
+    // 0.5 px noise: the point is still the least-squares one.
+    ASSERT_TRUE(e.ok() || e.status == Status::kInconsistent) << ToString(e.status);
+    err.push_back(e.p_enu_m - p);
+  }
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& e : err) mean += e / draws;
+  Eigen::Matrix3d sample = Eigen::Matrix3d::Zero();
+  for (const auto& e : err) sample += (e - mean) * (e - mean).transpose() / (draws - 1);
+  // Per axis: the variance ratio of 4000 draws has a standard error of 2.2 %.
+  for (int a = 0; a < 3; ++a) {
+    SCOPED_TRACE(a);
+    EXPECT_NEAR(sample(a, a) / propagated(a, a), 1.0, 0.08)
+        << "sample σ " << std::sqrt(sample(a, a)) << " m, propagated "
+        << std::sqrt(propagated(a, a)) << " m";
+  }
+  // The pinhole's along-track variance is above the pixel-noise figure:
+  // the calibration term is not negligible here.
+  if (model == camera::ModelKind::kPinhole) {
+    const auto crb = CramerRaoCovariance({truth[0].get(), truth[1].get()}, p, 0.5);
+    ASSERT_TRUE(crb);
+    EXPECT_GT(propagated(1, 1), (*crb)(1, 1));
+  }
+  // χ² coverage: the normalised errors are χ²(3).
+  const Eigen::Matrix3d inv = propagated.inverse();
+  double chi2 = 0.0;
+  int inside = 0;
+  for (const auto& e : err) {
+    const double c = e.dot(inv * e);
+    chi2 += c / draws;
+    inside += c <= 14.16;  // χ²(3) at p = 0.9973 (the 3σ of one axis)
+  }
+  EXPECT_NEAR(chi2, 3.0, 0.25);
+  EXPECT_GT(inside, 0.99 * draws);
+}
+
+TEST(Systematic, PinholeCovarianceMatchesMonteCarloOverCalibrationDraws) {
+  CheckAgainstMonteCarlo(camera::ModelKind::kPinhole, {3.0, -2500.0, 75.0});
+  CheckAgainstMonteCarlo(camera::ModelKind::kPinhole, {-6.0, -1200.0, 30.0});
+}
+
+TEST(Systematic, DltCovarianceMatchesMonteCarloOverCalibrationDraws) {
+  CheckAgainstMonteCarlo(camera::ModelKind::kDlt, {3.0, -2500.0, 75.0});
+}
+
+TEST(Systematic, ClockOffsetMovesThePixelByTheImageMotion) {
+  const site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  // The clock offset uncorrelated with the rest, so that its term only adds.
+  std::vector<camera::CameraCalibration> cals = CalibrationsWithCovariance(site);
+  for (auto& c : cals) {
+    const double var = c.covariance.matrix(11, 11);
+    c.covariance.matrix.row(11).setZero();
+    c.covariance.matrix.col(11).setZero();
+    c.covariance.matrix(11, 11) = var;
+  }
+  const SystematicModel sys(cals, CentroidOffset{});
+  const Eigen::Vector3d p(3.0, -2000.0, 60.0), v(0.0, -80.0, 3.0);
+  const auto j = sys.ParameterJacobian(0, p, v);
+  const auto cam = CalibrationsWithCovariance(site)[0].MakeCamera();
+  const double dt = 1e-3;
+  // A frame stamped t was taken at t - δτ: at p - v δτ.
+  const Eigen::Vector2d moved = (*cam->Project(p - v * dt) - *cam->Project(p)) / dt;
+  EXPECT_NEAR((j.col(11) - moved).norm(), 0.0, 1e-3 * moved.norm());
+  // With the velocity the clock term adds variance; without, it adds none.
+  std::vector<SystematicModel::ViewWeight> w = {{0, 0.5}, {1, 0.5}};
+  EXPECT_GT(sys.CalibrationCovariance(p, v, w).trace(),
+            sys.CalibrationCovariance(p, Eigen::Vector3d::Zero(), w).trace());
+}
+
+TEST(Systematic, OneCameraGetsNoCalibrationTermAlongItsLineOfSight) {
+  const site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  const auto cals = CalibrationsWithCovariance(site);
+  const SystematicModel sys(cals, CentroidOffset{});
+  const Eigen::Vector3d p(3.0, -2000.0, 60.0);
+  const Eigen::Matrix3d c = sys.CalibrationCovariance(p, Eigen::Vector3d::Zero(), {{0, 0.5}});
+  const Eigen::Vector3d los = (p - cals[0].MakeCamera()->Center()).normalized();
+  EXPECT_LT(los.dot(c * los), 1e-9 * c.trace());
+  EXPECT_GT(c.trace(), 0.0);
+}
+
+TEST(Systematic, CentroidOffsetBoundLiesAlongTheVelocity) {
+  const SystematicModel sys({}, UnknownTypeCentroidOffset());
+  const Eigen::Matrix3d c = sys.CentroidCovariance(Eigen::Vector3d(0, -70, 0));
+  EXPECT_NEAR(c(1, 1), 2.4 * 2.4, 1e-12);
+  EXPECT_NEAR(c(0, 0), 0.6 * 0.6, 1e-12);
+  EXPECT_NEAR(c(2, 2), 0.6 * 0.6, 1e-12);
+  EXPECT_NEAR(c(0, 1), 0.0, 1e-12);
+}
+
+}  // namespace systematic_test
 
 }  // namespace
 }  // namespace deptrack::triangulate

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <string_view>
 
@@ -142,6 +143,7 @@ Evaluation Evaluate(const PointTrack& track, const io::TruthTrack& truth,
   Accumulators all;
   std::vector<Accumulators> bins(range_edges_m.size() > 1 ? range_edges_m.size() - 1 : 0);
   int with_sigma = 0, inside = 0;
+  std::array<int, 3> inside_axis = {0, 0, 0};
   bool first = true;
   for (const auto& p : track.points) {
     const auto truth_enu = io::InterpolateTruthEnu(truth, frame, p.t);
@@ -170,6 +172,7 @@ Evaluation Evaluate(const PointTrack& track, const io::TruthTrack& truth,
     if (p.sigma_enu_m.minCoeff() > 0) {
       ++with_sigma;
       if ((e_enu.array().abs() <= 3.0 * p.sigma_enu_m.array()).all()) ++inside;
+      for (int a = 0; a < 3; ++a) inside_axis[a] += std::abs(e_enu(a)) <= 3.0 * p.sigma_enu_m(a);
     }
   }
   ev.along = all.along.Stats();
@@ -189,6 +192,11 @@ Evaluation Evaluate(const PointTrack& track, const io::TruthTrack& truth,
     if (s.along.n > 0) ev.bins.push_back(s);
   }
   ev.within_3sigma = with_sigma > 0 ? static_cast<double>(inside) / with_sigma : -1.0;
+  for (int a = 0; a < 3; ++a) {
+    ev.within_3sigma_enu(a) =
+        with_sigma > 0 ? static_cast<double>(inside_axis[static_cast<size_t>(a)]) / with_sigma
+                       : -1.0;
+  }
   return ev;
 }
 
@@ -208,8 +216,11 @@ std::string FormatEvaluation(const Evaluation& e) {
       "height mean {:+.2f} SD {:.2f} m\n",
       e.along.mean, e.along.sd, e.cross.mean, e.cross.sd, e.height.mean, e.height.sd);
   if (e.within_3sigma >= 0)
-    out += fmt::format("errors inside the reported 3σ on every axis: {:.1f} %\n",
-                       100.0 * e.within_3sigma);
+    out += fmt::format(
+        "errors inside the reported 3σ on every axis: {:.1f} % (E {:.1f} %, N {:.1f} %, U "
+        "{:.1f} %)\n",
+        100.0 * e.within_3sigma, 100.0 * e.within_3sigma_enu(0), 100.0 * e.within_3sigma_enu(1),
+        100.0 * e.within_3sigma_enu(2));
   out +=
       "\n| range (km) | n | along SD (m) | cross SD (m) | height SD (m) | horiz RMS (m) | vert "
       "RMS (m) |\n|---|---|---|---|---|---|---|\n";

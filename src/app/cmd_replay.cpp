@@ -11,7 +11,10 @@
 #include "app/command.hpp"
 #include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/fusion/centroid.hpp"
 #include "deptrack/pipeline/replay.hpp"
+#include "deptrack/sim/aircraft.hpp"
+#include "deptrack/triangulate/systematic.hpp"
 #include "deptrack/video/stamps.hpp"
 
 namespace deptrack::app {
@@ -31,7 +34,23 @@ struct Options {
   bool no_progress = false;
   bool ignore_clock_offset = false;
   bool configured_start_region = false;
+  std::string aircraft_type = "unknown";
+  bool no_systematic_sigma = false;
 };
+
+// The centroid-offset bound for --aircraft-type: the unknown-type bound, or
+// the same fractions (6 % along, 1.5 % across) of the known type's length.
+// What a type's centroid model leaves of the offset (the real aircraft's
+// shape, its bank and the tracker's silhouette differ from the body
+// model): fractions of the type's length.
+constexpr double kModelResidualAlong = 0.015;
+constexpr double kModelResidualAcross = 0.005;
+
+triangulate::CentroidOffset CentroidOffsetFor(const std::string& type) {
+  if (type == "unknown") return triangulate::UnknownTypeCentroidOffset();
+  const sim::AircraftType t = sim::AircraftByName(type);  // ConfigError names the known ones
+  return {0.06 * t.length_m, 0.015 * t.length_m};
+}
 
 void PrintProgress(const pipeline::Progress& p) {
   std::string line = "\r";
@@ -80,6 +99,28 @@ int Run(const Options& o) {
   ro.pipeline.frame_queue_capacity = o.queue_capacity;
   ro.triangulation.pixel_sigma_px = o.pixel_sigma_px;
   ro.triangulation.apply_clock_offsets = !o.ignore_clock_offset;
+  ro.triangulation.centroid_offset = CentroidOffsetFor(o.aircraft_type);
+  ro.triangulation.systematic_uncertainty = !o.no_systematic_sigma;
+  // A known type: the fused states are moved onto the reference point by
+  // the type's centroid model, and only the model's residual is bounded.
+  triangulate::CentroidOffset fused_offset = ro.triangulation.centroid_offset;
+  if (o.aircraft_type != "unknown") {
+    const sim::AircraftType type = sim::AircraftByName(o.aircraft_type);
+    ro.pipeline.fusion.centroid_model = std::make_shared<const fusion::CentroidModel>(type);
+    fused_offset = {kModelResidualAlong * type.length_m, kModelResidualAcross * type.length_m};
+  }
+  if (!o.no_systematic_sigma) {
+    ro.pipeline.fusion.systematic =
+        std::make_shared<const triangulate::SystematicModel>(cals, fused_offset);
+    for (int i = 0; i < ro.pipeline.fusion.systematic->size(); ++i) {
+      if (!ro.pipeline.fusion.systematic->FullCovariance(i)) {
+        spdlog::warn(
+            "calibration '{}' has no [covariance] table: its [sigma] diagonal is used "
+            "(correlations ignored)",
+            ro.pipeline.fusion.systematic->name(i));
+      }
+    }
+  }
   ro.out_dir = o.out;
   const bool show = o.progress || (!o.no_progress && isatty(STDERR_FILENO));
   const auto r = pipeline::RunReplay(
@@ -123,6 +164,12 @@ const bool kRegistered = RegisterCommand(
       sub.add_flag("--configured-start-region", o->configured_start_region,
                    "Start tracks in the tracker config's start region, not on the image of the "
                    "runway corridor");
+      sub.add_option("--aircraft-type", o->aircraft_type,
+                     "Aircraft type (unknown, seneca, 737, 747): bounds the offset of the "
+                     "silhouette centroid from the aircraft's reference point in the σ")
+          ->capture_default_str();
+      sub.add_flag("--no-systematic-sigma", o->no_systematic_sigma,
+                   "σ from the pixel noise only (no calibration, clock or centroid-offset terms)");
       sub.add_flag("--ignore-clock-offset", o->ignore_clock_offset,
                    "Do not shift the stamps by the calibrations' clock offsets");
       return [o] { return Run(*o); };

@@ -77,9 +77,9 @@ double WrapDeg(double d) {
   return d;
 }
 
-// σ of yaw/pitch/roll (degrees) from the angle-axis covariance, by a
-// central-difference Jacobian of the attitude conversion.
-Eigen::Vector3d AttitudeSigmaDeg(const std::array<double, 3>& aa, const Eigen::Matrix3d& cov_aa) {
+// d(yaw, pitch, roll)/d(angle-axis), degrees per radian, by central
+// differences of the attitude conversion.
+Eigen::Matrix3d AttitudeJacobianDeg(const std::array<double, 3>& aa) {
   const Eigen::Vector3d a0(aa[0], aa[1], aa[2]);
   Eigen::Matrix3d j;
   const double h = 1e-7;
@@ -93,8 +93,7 @@ Eigen::Vector3d AttitudeSigmaDeg(const std::array<double, 3>& aa, const Eigen::M
     j(1, k) = WrapDeg(p.pitch_deg - m.pitch_deg) / (2 * h);
     j(2, k) = WrapDeg(p.roll_deg - m.roll_deg) / (2 * h);
   }
-  const Eigen::Matrix3d c = j * cov_aa * j.transpose();
-  return c.diagonal().cwiseMax(0.0).cwiseSqrt();
+  return j;
 }
 
 std::vector<double> Norms(const std::vector<Eigen::Vector2d>& r, const std::vector<int>& use) {
@@ -283,6 +282,20 @@ void FillCalibration(const CalibrationInput& in, const CalibrationReport& rep,
   if (rep.dlt) cal.dlt = camera::Dlt(*rep.dlt).matrix();
   cal.sigma = rep.pinhole_sigma;
   for (const auto& [k, v] : rep.dlt_sigma) cal.sigma[k] = v;
+  // The full covariance of the model triangulation uses (and the clock).
+  if (rep.preferred == camera::ModelKind::kPinhole || rep.dlt_covariance.empty()) {
+    cal.covariance = rep.pinhole_covariance;
+  } else {
+    cal.covariance = rep.dlt_covariance;
+    if (const int k = rep.pinhole_covariance.Index("clock_offset_s"); k >= 0) {
+      const auto n = static_cast<Eigen::Index>(cal.covariance.parameters.size());
+      cal.covariance.parameters.push_back("clock_offset_s");
+      cal.covariance.matrix.conservativeResize(n + 1, n + 1);
+      cal.covariance.matrix.row(n).setZero();
+      cal.covariance.matrix.col(n).setZero();
+      cal.covariance.matrix(n, n) = rep.pinhole_covariance.matrix(k, k);
+    }
+  }
   const ResidualStats& st =
       rep.preferred == camera::ModelKind::kDlt ? rep.dlt_residuals : rep.pinhole_residuals;
   cal.fit.n_points = rep.n_used;
@@ -603,24 +616,44 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
   chi2 /= cfg.sigma_px * cfg.sigma_px;
   const double s2 = chi2 / std::max(1.0, 2.0 * rep.n_used - n_params);
   const Eigen::Matrix<double, 12, 12> cov = fin.covariance * s2;
-  const Eigen::Vector3d att = AttitudeSigmaDeg(state.aa, cov.topLeftCorner<3, 3>());
-  auto& sg = rep.pinhole_sigma;
-  sg["east_m"] = std::sqrt(cov(3, 3));
-  sg["north_m"] = std::sqrt(cov(4, 4));
-  sg["up_m"] = std::sqrt(cov(5, 5));
-  sg["yaw_deg"] = att(0);
-  sg["pitch_deg"] = att(1);
-  sg["roll_deg"] = att(2);
-  sg["focal_px"] = std::sqrt(cov(6, 6));
-  sg["cx_px"] = std::sqrt(cov(7, 7));
-  sg["cy_px"] = std::sqrt(cov(8, 8));
-  if (cfg.estimate_distortion) {
-    sg["k1"] = std::sqrt(cov(9, 9));
-    sg["k2"] = std::sqrt(cov(10, 10));
-  } else {
+  // The covariance in the file's parameters: [aa, centre, intrinsics,
+  // offset] → [east north up, yaw pitch roll, focal cx cy (k1 k2) (clock)].
+  {
+    std::vector<std::string> names = {"east_m",   "north_m",  "up_m",  "yaw_deg", "pitch_deg",
+                                      "roll_deg", "focal_px", "cx_px", "cy_px"};
+    std::vector<int> from = {3, 4, 5, -1, -1, -1, 6, 7, 8};
+    if (cfg.estimate_distortion) {
+      names.insert(names.end(), {"k1", "k2"});
+      from.insert(from.end(), {9, 10});
+    }
+    if (est_clock) {
+      names.push_back("clock_offset_s");
+      from.push_back(11);
+    }
+    const auto n = static_cast<Eigen::Index>(names.size());
+    Eigen::MatrixXd j = Eigen::MatrixXd::Zero(n, 12);
+    const Eigen::Matrix3d jatt = AttitudeJacobianDeg(state.aa);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (from[static_cast<size_t>(i)] >= 0) j(i, from[static_cast<size_t>(i)]) = 1.0;
+    }
+    j.block<3, 3>(3, 0) = jatt;
+    Eigen::MatrixXd named = j * cov * j.transpose();
+    named = 0.5 * (named + named.transpose()).eval();
+    rep.pinhole_covariance.parameters = names;
+    rep.pinhole_covariance.matrix = named;
+    auto& sg = rep.pinhole_sigma;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const double s = std::sqrt(std::max(0.0, named(i, i)));
+      if (names[static_cast<size_t>(i)] == "clock_offset_s") {
+        rep.clock_offset_sigma_s = s;
+      } else {
+        sg[names[static_cast<size_t>(i)]] = s;
+      }
+    }
+  }
+  if (!cfg.estimate_distortion) {
     rep.notes.push_back("k1 = k2 = 0 held fixed (no hardware prior to hold them)");
   }
-  if (est_clock) rep.clock_offset_sigma_s = std::sqrt(cov(11, 11));
   if (rep.pinhole_residuals.rms_px > opt.max_rms_px) {
     return Refuse(result, fmt::format("the fit is absurd: residual RMS {:.2f} px > {:g} px",
                                       rep.pinhole_residuals.rms_px, opt.max_rms_px));
@@ -680,8 +713,12 @@ CalibrationResult Calibrate(const CalibrationInput& in, const CalibrationOptions
         for (const auto& r : dres) dn.push_back(r.norm());
         rep.dlt_residuals = ComputeResidualStats(dn);
         const double dchi2 = std::pow(rep.dlt_residuals.rms_px / cfg.sigma_px, 2) * rep.n_used;
-        rep.dlt_sigma =
-            DltSigma(dfit.covariance * (dchi2 / std::max(1.0, 2.0 * rep.n_used - 11.0)));
+        const Eigen::Matrix<double, 11, 11> dcov =
+            dfit.covariance * (dchi2 / std::max(1.0, 2.0 * rep.n_used - 11.0));
+        rep.dlt_sigma = DltSigma(dcov);
+        rep.dlt_covariance.parameters = {"c11", "c12", "c13", "c14", "c21", "c22",
+                                         "c23", "c24", "c31", "c32", "c33"};
+        rep.dlt_covariance.matrix = 0.5 * (dcov + dcov.transpose());
         method += "+dlt-ceres";
         const double limit = (1.0 - opt.dlt_preference_margin) * rep.pinhole_residuals.rms_px;
         if (rep.dlt_residuals.rms_px < limit) {

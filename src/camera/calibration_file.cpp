@@ -52,6 +52,11 @@
 //   max_px = 1.52
 //   clock_offset_s = 0.034        # video stamp + offset = GPS time, within ±86400 s
 //   clock_offset_sigma_s = 0.002  # 0 when the offset was not estimated, 0 ... 86400
+//
+//   [covariance]                  # optional: full covariance of the fitted parameters
+//   parameters = ["east_m", ...]  # [sigma] names and "clock_offset_s", each once
+//   matrix = [[...], ...]         # n rows of n numbers, symmetric, positive semi-definite,
+//                                 # sqrt of its diagonal equal to [sigma] (rel. 1e-6)
 //   diagnosis = "well conditioned: 3 flights, turns span 12 deg"
 //
 //   [provenance]
@@ -66,6 +71,7 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -93,6 +99,13 @@ bool IsSigmaName(std::string_view name) {
   return std::find(kPinholeKeys.begin(), kPinholeKeys.end(), name) != kPinholeKeys.end() ||
          std::find(kDltNames.begin(), kDltNames.end(), name) != kDltNames.end();
 }
+
+// Relative tolerances of the [covariance] checks: symmetry, positive
+// semi-definiteness (smallest eigenvalue over the largest) and agreement of
+// its diagonal with [sigma].
+constexpr double kCovSymmetryTol = 1e-9;
+constexpr double kCovPsdTol = 1e-9;
+constexpr double kCovSigmaTol = 1e-6;
 
 std::string ModelName(ModelKind k) { return k == ModelKind::kPinhole ? "pinhole" : "dlt"; }
 
@@ -227,6 +240,75 @@ std::optional<Problem> Check(const CameraCalibration& cal) {
     }
     if (!finite(value) || value < 0.0) {
       return Problem{"sigma." + name, "must be a finite number >= 0"};
+    }
+  }
+  if (const ParameterCovariance& c = cal.covariance; !c.empty()) {
+    const auto n = static_cast<Eigen::Index>(c.parameters.size());
+    for (size_t i = 0; i < c.parameters.size(); ++i) {
+      const std::string& name = c.parameters[i];
+      if (!IsCovarianceParameterName(name)) {
+        return Problem{"covariance.parameters",
+                       fmt::format("[{}] = \"{}\" is not a parameter name (east_m north_m up_m "
+                                   "yaw_deg pitch_deg roll_deg focal_px cx_px cy_px k1 k2 "
+                                   "c11..c14 c21..c24 c31..c33 clock_offset_s)",
+                                   i, name)};
+      }
+      for (size_t j = 0; j < i; ++j) {
+        if (c.parameters[j] == name) {
+          return Problem{"covariance.parameters", fmt::format("names \"{}\" twice", name)};
+        }
+      }
+    }
+    if (c.matrix.rows() != n || c.matrix.cols() != n) {
+      return Problem{"covariance.matrix",
+                     fmt::format("must be {} rows of {} numbers (one per parameter), not {}x{}", n,
+                                 n, c.matrix.rows(), c.matrix.cols())};
+    }
+    if (!c.matrix.allFinite()) return Problem{"covariance.matrix", "must be finite"};
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (c.matrix(i, i) < 0.0) {
+        return Problem{"covariance.matrix",
+                       fmt::format("has a negative variance {} for {}", c.matrix(i, i),
+                                   c.parameters[static_cast<size_t>(i)])};
+      }
+      for (Eigen::Index j = 0; j < i; ++j) {
+        const double scale = std::sqrt(c.matrix(i, i) * c.matrix(j, j));
+        if (std::abs(c.matrix(i, j) - c.matrix(j, i)) > kCovSymmetryTol * scale + 1e-300) {
+          return Problem{"covariance.matrix",
+                         fmt::format("is not symmetric: row {} column {} is {} but row {} column "
+                                     "{} is {}",
+                                     i + 1, j + 1, c.matrix(i, j), j + 1, i + 1, c.matrix(j, i))};
+        }
+      }
+    }
+    // Positive semi-definite, judged on the correlation matrix so that
+    // parameters of very different units weigh alike.
+    Eigen::VectorXd d = c.matrix.diagonal().cwiseSqrt();
+    for (Eigen::Index i = 0; i < n; ++i) d(i) = d(i) > 0 ? 1.0 / d(i) : 0.0;
+    const Eigen::MatrixXd corr = d.asDiagonal() * c.matrix * d.asDiagonal();
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (corr + corr.transpose()));
+    if (n > 0 && es.eigenvalues()(0) < -kCovPsdTol * std::max(1.0, es.eigenvalues()(n - 1))) {
+      return Problem{"covariance.matrix",
+                     fmt::format("is not positive semi-definite (its correlation matrix has the "
+                                 "eigenvalue {:.3g})",
+                                 es.eigenvalues()(0))};
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const std::string& name = c.parameters[static_cast<size_t>(i)];
+      double expected = -1.0;
+      if (name == "clock_offset_s") {
+        expected = cal.fit.clock_offset_sigma_s;
+      } else if (const auto it = cal.sigma.find(name); it != cal.sigma.end()) {
+        expected = it->second;
+      }
+      const double got = std::sqrt(c.matrix(i, i));
+      if (expected >= 0.0 && std::abs(got - expected) > kCovSigmaTol * std::max(got, expected)) {
+        return Problem{
+            "covariance.matrix",
+            fmt::format("gives σ {} = {} but {} says {}", name, got,
+                        name == "clock_offset_s" ? "fit.clock_offset_sigma_s" : "sigma." + name,
+                        expected)};
+      }
     }
   }
   const FitStatistics& f = cal.fit;
@@ -435,6 +517,102 @@ std::unique_ptr<Camera> CameraCalibration::MakeCamera() const {
   }
 }
 
+int ParameterCovariance::Index(std::string_view name) const {
+  for (size_t i = 0; i < parameters.size(); ++i)
+    if (parameters[i] == name) return static_cast<int>(i);
+  return -1;
+}
+
+bool IsCovarianceParameterName(std::string_view name) {
+  return IsSigmaName(name) || name == "clock_offset_s";
+}
+
+std::vector<std::string> CameraCalibration::ModelParameterNames() const {
+  const auto& keys = preferred == ModelKind::kPinhole ? kPinholeKeys : kDltNames;
+  return {keys.begin(), keys.end()};
+}
+
+std::vector<double> CameraCalibration::ModelParameterValues() const {
+  if (preferred == ModelKind::kPinhole) {
+    if (!pinhole) throw InputError(fmt::format("calibration '{}' has no pinhole", name));
+    const PinholeParams& p = *pinhole;
+    return {p.position_enu_m.x(),
+            p.position_enu_m.y(),
+            p.position_enu_m.z(),
+            p.attitude.yaw_deg,
+            p.attitude.pitch_deg,
+            p.attitude.roll_deg,
+            p.focal_px,
+            p.principal_point_px.x(),
+            p.principal_point_px.y(),
+            p.k1,
+            p.k2};
+  }
+  if (!dlt) throw InputError(fmt::format("calibration '{}' has no DLT", name));
+  const Eigen::Matrix<double, 11, 1> c = Dlt(*dlt).Parameters();
+  return {c.data(), c.data() + 11};
+}
+
+std::unique_ptr<Camera> CameraCalibration::MakeCameraWith(const std::vector<double>& v) const {
+  if (v.size() != 11) {
+    throw InputError(
+        fmt::format("calibration '{}': {} parameter values, 11 expected", name, v.size()));
+  }
+  if (preferred == ModelKind::kPinhole) {
+    PinholeParams p;
+    p.position_enu_m = Eigen::Vector3d(v[0], v[1], v[2]);
+    p.attitude = {v[3], v[4], v[5]};
+    p.focal_px = v[6];
+    p.principal_point_px = Eigen::Vector2d(v[7], v[8]);
+    p.k1 = v[9];
+    p.k2 = v[10];
+    if (!(p.focal_px > 0)) {
+      throw InputError(fmt::format("calibration '{}': pinhole focal_px must be > 0", name));
+    }
+    return std::make_unique<Pinhole>(p);
+  }
+  Eigen::Matrix<double, 11, 1> c;
+  for (int i = 0; i < 11; ++i) c(i) = v[static_cast<size_t>(i)];
+  try {
+    return std::make_unique<Dlt>(Dlt::FromParameters(c));
+  } catch (const std::invalid_argument& e) {
+    throw InputError(fmt::format("calibration '{}': dlt: {}", name, e.what()));
+  }
+}
+
+Eigen::MatrixXd CameraCalibration::ModelCovarianceWithClock(bool* from_full) const {
+  std::vector<std::string> names = ModelParameterNames();
+  names.push_back("clock_offset_s");
+  const auto n = static_cast<Eigen::Index>(names.size());
+  Eigen::MatrixXd out = Eigen::MatrixXd::Zero(n, n);
+  std::vector<int> idx(names.size(), -1);
+  bool full = !covariance.empty();
+  for (size_t i = 0; i < names.size(); ++i) {
+    idx[i] = covariance.Index(names[i]);
+    double s = 0.0;
+    if (names[i] == "clock_offset_s") {
+      s = fit.clock_offset_sigma_s;
+    } else if (const auto it = sigma.find(names[i]); it != sigma.end()) {
+      s = it->second;
+    }
+    // A parameter [sigma] knows that [covariance] lacks: the file's
+    // covariance is not of this model.
+    if (idx[i] < 0 && s > 0) full = false;
+    out(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i)) = s * s;
+  }
+  if (full) {
+    for (size_t i = 0; i < names.size(); ++i) {
+      for (size_t j = 0; j < names.size(); ++j) {
+        if (idx[i] < 0 || idx[j] < 0) continue;
+        out(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) =
+            covariance.matrix(idx[i], idx[j]);
+      }
+    }
+  }
+  if (from_full) *from_full = full;
+  return out;
+}
+
 CameraCalibration CalibrationFromToml(const std::string& text, const std::string& source_name) {
   toml::table root;
   try {
@@ -444,12 +622,12 @@ CameraCalibration CalibrationFromToml(const std::string& text, const std::string
                                  e.source().begin.column, e.description()));
   }
   for (auto&& [key, node] : root) {
-    static constexpr std::array<std::string_view, 7> kTables = {
-        "camera", "frame", "pinhole", "dlt", "sigma", "fit", "provenance"};
+    static constexpr std::array<std::string_view, 8> kTables = {
+        "camera", "frame", "pinhole", "dlt", "sigma", "covariance", "fit", "provenance"};
     if (std::find(kTables.begin(), kTables.end(), key.str()) == kTables.end()) {
       throw InputError(fmt::format(
-          "{}: key '{}' is unknown (known tables: camera, frame, pinhole, dlt, sigma, fit, "
-          "provenance)",
+          "{}: key '{}' is unknown (known tables: camera, frame, pinhole, dlt, sigma, covariance, "
+          "fit, provenance)",
           Where(source_name, key.source()), key.str()));
     }
   }
@@ -515,6 +693,39 @@ CameraCalibration CalibrationFromToml(const std::string& text, const std::string
                                      TomlTypeName(node)));
       }
       cal.sigma[name] = node.value<double>().value();  // Check() rejects < 0 and non-finite
+    }
+  }
+  if (const toml::table* tab = Table(root, "covariance", false, source_name)) {
+    const TableReader t(*tab, source_name, "covariance", {"parameters", "matrix"});
+    cal.covariance.parameters = t.Strings("parameters");
+    const size_t n = cal.covariance.parameters.size();
+    if (n == 0) {
+      t.Fail(tab->source(), "covariance.parameters", "must name at least one parameter");
+    }
+    const toml::node* mnode = tab->get("matrix");
+    if (mnode == nullptr) t.Fail(tab->source(), "covariance.matrix", "is missing (required)");
+    const toml::array* rows = mnode->as_array();
+    if (rows == nullptr || rows->size() != n) {
+      t.Fail(mnode->source(), "covariance.matrix",
+             fmt::format("must be an array of {} rows (one per parameter)", n));
+    }
+    cal.covariance.matrix.resize(static_cast<Eigen::Index>(n), static_cast<Eigen::Index>(n));
+    for (size_t r = 0; r < n; ++r) {
+      const toml::node& rn = *rows->get(r);
+      const toml::array* row = rn.as_array();
+      if (row == nullptr || row->size() != n) {
+        t.Fail(rn.source(), fmt::format("covariance.matrix[{}]", r),
+               fmt::format("must be an array of {} numbers", n));
+      }
+      for (size_t c = 0; c < n; ++c) {
+        const toml::node& e = *row->get(c);
+        const std::optional<double> v = e.is_number() ? e.value<double>() : std::nullopt;
+        if (!v || !std::isfinite(*v)) {
+          t.Fail(e.source(), fmt::format("covariance.matrix[{}][{}]", r, c),
+                 "must be a finite number");
+        }
+        cal.covariance.matrix(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = *v;
+      }
     }
   }
   if (const toml::table* tab = Table(root, "fit", false, source_name)) {
@@ -591,6 +802,21 @@ std::string CalibrationToToml(const CameraCalibration& cal) {
   if (!cal.sigma.empty()) {
     out << "\n[sigma]\n";
     for (const auto& [name, value] : cal.sigma) out << name << " = " << Float(value) << "\n";
+  }
+  if (!cal.covariance.empty()) {
+    out << "\n[covariance]                  # full covariance, units of the named parameters\n";
+    out << "parameters = [";
+    for (size_t i = 0; i < cal.covariance.parameters.size(); ++i)
+      out << (i ? ", " : "") << Quote(cal.covariance.parameters[i]);
+    out << "]\n";
+    out << "matrix = [\n";
+    for (Eigen::Index r = 0; r < cal.covariance.matrix.rows(); ++r) {
+      out << "  [";
+      for (Eigen::Index c = 0; c < cal.covariance.matrix.cols(); ++c)
+        out << (c ? ", " : "") << Float(cal.covariance.matrix(r, c));
+      out << "],\n";
+    }
+    out << "]\n";
   }
   out << "\n[fit]\n";
   out << "n_points = " << cal.fit.n_points << "\n";

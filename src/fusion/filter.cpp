@@ -17,6 +17,8 @@ bool Positive(double v) { return std::isfinite(v) && v > 0.0; }
 // initialisation buffer: only the latest sample of each camera and the one
 // before it are ever used.
 constexpr std::size_t kMaxBuffer = 64;
+// Below this speed the heading is too uncertain to orient the centroid model.
+constexpr double kMinCentroidModelSpeedMps = 10.0;
 
 void AddName(std::string& joined, const std::string& name) {
   std::size_t pos = 0;
@@ -102,10 +104,16 @@ FusedState StereoFilter::MakeState(const Eigen::VectorXd& x, const Eigen::Matrix
   s.t = t;
   s.p_enu_m = x.head<3>();
   s.v_enu_mps = x.segment<3>(3);
-  s.p_cov_m2 = p.block<3, 3>(0, 0);
+  s.p_cov_m2 = p.block<3, 3>(0, 0) + SystematicCovariance(s.p_enu_m, s.v_enu_mps);
   s.v_cov = p.block<3, 3>(3, 3);
   s.segment = segment_;
   return s;
+}
+
+Eigen::Matrix3d StereoFilter::SystematicCovariance(const Eigen::Vector3d& p,
+                                                   const Eigen::Vector3d& v) const {
+  if (!opts_.systematic) return Eigen::Matrix3d::Zero();
+  return opts_.systematic->Covariance(p, v, opts_.systematic->ViewsSeeing(p));
 }
 
 void StereoFilter::EndTrack() {
@@ -254,7 +262,12 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
 
   const camera::Camera& cam = *cameras_[m.camera];
   const Eigen::Vector3d pos = x.head<3>();
-  const std::optional<Eigen::Vector2d> h = cam.Project(pos);
+  std::optional<Eigen::Vector2d> h = cam.Project(pos);
+  // A known type: predict the silhouette's centroid, not the reference
+  // point (only once the velocity, hence the heading, is known).
+  if (h && opts_.centroid_model && x.segment<3>(3).norm() >= kMinCentroidModelSpeedMps) {
+    if (const auto o = opts_.centroid_model->OffsetPx(cam, pos, x.segment<3>(3))) *h += *o;
+  }
   bool accepted = false;
   if (h) {
     Eigen::MatrixXd jac = Eigen::MatrixXd::Zero(2, n_);
@@ -324,7 +337,7 @@ std::vector<FusedState> StereoFilter::Smoothed() const {
     FusedState s = filtered_[k];
     s.p_enu_m = sm.x[k].head<3>();
     s.v_enu_mps = sm.x[k].segment<3>(3);
-    s.p_cov_m2 = sm.p[k].block<3, 3>(0, 0);
+    s.p_cov_m2 = sm.p[k].block<3, 3>(0, 0) + SystematicCovariance(s.p_enu_m, s.v_enu_mps);
     s.v_cov = sm.p[k].block<3, 3>(3, 3);
     out.push_back(std::move(s));
   }

@@ -13,11 +13,46 @@ std::string JobOptions::Validate() const {
   if (!(max_origin_mismatch_m >= 0)) return "max_origin_mismatch_m must not be negative";
   if (std::string m = pairing.Validate(); !m.empty()) return "pairing: " + m;
   if (std::string m = triangulation.Validate(); !m.empty()) return "triangulation: " + m;
+  if (std::string m = centroid_offset.Validate(); !m.empty()) return "centroid_offset: " + m;
   return {};
 }
 
 double OriginMismatchM(const camera::CameraCalibration& cal, const site::Site& site) {
   return (geo::EcefFromLla(cal.frame_origin) - geo::EcefFromLla(site.Frame().origin())).norm();
+}
+
+namespace {
+bool Usable(const PointRow& r) {
+  return r.estimate && r.estimate->has_covariance &&
+         (r.estimate->status == Status::kOk || r.estimate->status == Status::kSmallAngle);
+}
+}  // namespace
+
+void AddSystematicCovariance(const SystematicModel& model, double pixel_sigma_px,
+                             std::vector<PointRow>& rows) {
+  // The velocity at each point from its usable neighbours within ±1 s (for
+  // the clock offsets' term and the direction of the centroid offset).
+  const TimeNs window = FromSeconds(1.0);
+  std::vector<size_t> usable;
+  for (size_t i = 0; i < rows.size(); ++i)
+    if (Usable(rows[i])) usable.push_back(i);
+  for (size_t k = 0; k < usable.size(); ++k) {
+    PointRow& row = rows[usable[k]];
+    const size_t a = usable[k > 0 ? k - 1 : k];
+    const size_t b = usable[k + 1 < usable.size() ? k + 1 : k];
+    Eigen::Vector3d v = Eigen::Vector3d::Zero();
+    if (a != b && rows[b].t - rows[a].t <= 2 * window) {
+      v = (rows[b].estimate->p_enu_m - rows[a].estimate->p_enu_m) /
+          ToSeconds(rows[b].t - rows[a].t);
+    }
+    std::vector<SystematicModel::ViewWeight> views;
+    for (std::string name : row.cameras) {
+      if (!name.empty() && name.back() == '~') name.pop_back();
+      const int c = model.Index(name);
+      if (c >= 0) views.push_back({c, pixel_sigma_px});
+    }
+    row.estimate->covariance_enu_m2 += model.Covariance(row.estimate->p_enu_m, v, views);
+  }
 }
 
 JobResult RunJob(const std::vector<camera::CameraCalibration>& calibrations,
@@ -73,6 +108,13 @@ JobResult RunJob(const std::vector<camera::CameraCalibration>& calibrations,
   result.paired = PairByTime(corrected, options.pairing);
   result.rows = TriangulateInstants(result.paired, cameras, options.method, options.pixel_sigma_px,
                                     options.triangulation);
+  if (options.systematic_uncertainty) {
+    std::vector<camera::CameraCalibration> used_cals;
+    for (size_t k = 0; k < calibrations.size(); ++k)
+      if (used[k]) used_cals.push_back(calibrations[k]);
+    AddSystematicCovariance(SystematicModel(used_cals, options.centroid_offset),
+                            options.pixel_sigma_px, result.rows);
+  }
   result.summary = Summarise(result.rows);
   return result;
 }

@@ -57,7 +57,8 @@ std::vector<PointRow> TriangulateInstants(const PairedTracks& paired,
       const CameraSample& s = inst.samples[k];
       if (!s.present()) continue;
       row.cameras.push_back(paired.cameras[k] + (s.kind == SampleKind::kInterpolated ? "~" : ""));
-      views.push_back({cameras[k], s.px, pixel_sigma_px * s.sigma_scale, paired.cameras[k]});
+      const double sigma = s.sigma_px > 0 ? s.sigma_px : pixel_sigma_px;
+      views.push_back({cameras[k], s.px, sigma * s.sigma_scale, paired.cameras[k]});
     }
     if (views.size() >= 2) row.estimate = Triangulate(views, method, opts);
     rows.push_back(std::move(row));

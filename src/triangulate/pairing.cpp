@@ -13,6 +13,7 @@ namespace {
 struct Detection {
   TimeNs t;
   Eigen::Vector2d px;
+  double sigma_px;  // 0 = unknown
 };
 
 // The usable detections of a track, sorted by stamp, first of each stamp.
@@ -27,7 +28,7 @@ std::vector<Detection> UsableDetections(const io::Track2d& track, const PairingO
       ++ignored;
       continue;
     }
-    d.push_back({o.t, o.px});
+    d.push_back({o.t, o.px, std::isfinite(o.sigma_px) && o.sigma_px > 0 ? o.sigma_px : 0.0});
   }
   std::stable_sort(d.begin(), d.end(),
                    [](const Detection& a, const Detection& b) { return a.t < b.t; });
@@ -47,6 +48,7 @@ CameraSample SampleAt(const std::vector<Detection>& d, TimeNs t, TimeNs max_gap,
   if (it != d.end() && it->t == t) {
     s.kind = SampleKind::kMeasured;
     s.px = it->px;
+    s.sigma_px = it->sigma_px;
     used_lo = used_hi = static_cast<int>(it - d.begin());
     return s;
   }
@@ -58,6 +60,8 @@ CameraSample SampleAt(const std::vector<Detection>& d, TimeNs t, TimeNs max_gap,
   s.kind = SampleKind::kInterpolated;
   s.px = (1.0 - a) * lo.px + a * hi.px;
   s.sigma_scale = std::sqrt((1.0 - a) * (1.0 - a) + a * a);
+  if (lo.sigma_px > 0 && hi.sigma_px > 0)
+    s.sigma_px = std::sqrt(0.5 * (lo.sigma_px * lo.sigma_px + hi.sigma_px * hi.sigma_px));
   used_lo = static_cast<int>(it - d.begin()) - 1;
   used_hi = used_lo + 1;
   return s;

@@ -64,6 +64,9 @@ struct Evaluation {
   std::vector<BinStats> bins;
   // Fraction of points whose error is inside 3σ on every axis (where σ given).
   double within_3sigma = -1;
+  // The same per ENU axis (E, N, U; -1 when no σ given). On a runway near
+  // north-south, E is about cross-track, N along-track, U height.
+  Eigen::Vector3d within_3sigma_enu = Eigen::Vector3d::Constant(-1);
   double first_range_m = 0, last_range_m = 0;
 };
 

@@ -324,6 +324,10 @@ struct CalibrationReport {
   std::optional<Eigen::Matrix<double, 3, 4>> dlt;
   ResidualStats dlt_residuals;
   std::map<std::string, double> dlt_sigma;  // "c11".."c33"
+  // Full covariances in the units of the named parameters: the pinhole's
+  // (with "clock_offset_s" when estimated) and the DLT's 11.
+  camera::ParameterCovariance pinhole_covariance;
+  camera::ParameterCovariance dlt_covariance;
   double dlt_skew_px = 0.0;
   double dlt_aspect = 1.0;
   Eigen::Vector3d dlt_center_enu_m = Eigen::Vector3d::Zero();

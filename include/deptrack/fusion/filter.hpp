@@ -29,12 +29,15 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "deptrack/camera/camera.hpp"
 #include "deptrack/core/time.hpp"
+#include "deptrack/fusion/centroid.hpp"
+#include "deptrack/triangulate/systematic.hpp"
 
 namespace deptrack::fusion {
 
@@ -78,6 +81,18 @@ struct FilterOptions {
   // Only triangulations whose largest ray angle is at least this are used
   // to initialise, degrees.
   double init_min_angle_deg = 0.1;
+  // Errors every frame shares (calibrations, clock offsets, centroid
+  // offset; triangulate/systematic.hpp), added to the covariance of every
+  // output state (filtered and smoothed) at its position and velocity, from
+  // the cameras that see it there; never to the filter's own covariance (it
+  // would average them down). Cameras are matched by name. Null: none.
+  std::shared_ptr<const triangulate::SystematicModel> systematic;
+  // A known aircraft type's centroid model: each predicted pixel is moved
+  // by the offset of the silhouette centroid from the reference point seen
+  // by that camera, so the states are the reference point (centroid.hpp).
+  // Null (unknown type): the states are the tracked centroid, and the
+  // systematic model should bound the offset.
+  std::shared_ptr<const CentroidModel> centroid_model;
   // Empty when valid, else a message naming the field.
   std::string Validate() const;
 };
@@ -175,6 +190,8 @@ class StereoFilter {
   bool TryInitialise(const PixelMeasurement& m);
   void EndTrack();
   FusedState MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t) const;
+  // opts_.systematic's covariance at a state (zero without a model).
+  Eigen::Matrix3d SystematicCovariance(const Eigen::Vector3d& p, const Eigen::Vector3d& v) const;
 
   std::vector<const camera::Camera*> cameras_;
   std::vector<std::string> names_;

@@ -13,6 +13,7 @@
 #include "deptrack/site/site.hpp"
 #include "deptrack/triangulate/output.hpp"
 #include "deptrack/triangulate/pairing.hpp"
+#include "deptrack/triangulate/systematic.hpp"
 #include "deptrack/triangulate/triangulate.hpp"
 
 namespace deptrack::triangulate {
@@ -28,6 +29,11 @@ struct JobOptions {
   bool apply_clock_offsets = true;
   // Largest distance between a calibration's ENU origin and the site's, metres.
   double max_origin_mismatch_m = 0.01;
+  // Add the errors every frame shares to each point's covariance
+  // (systematic.hpp): the calibrations' covariance and the clock offsets'
+  // σ, and the silhouette centroid's offset from the reference point.
+  bool systematic_uncertainty = true;
+  CentroidOffset centroid_offset = UnknownTypeCentroidOffset();
   std::string Validate() const;  // empty when valid, else names the field
 };
 
@@ -45,6 +51,11 @@ struct JobResult {
 JobResult RunJob(const std::vector<camera::CameraCalibration>& calibrations,
                  const std::vector<io::Track2d>& tracks, const site::Site& site,
                  const JobOptions& options);
+
+// Adds model.Covariance() at each usable point (ok or small_angle, with a
+// covariance) of its cameras, velocity from the neighbouring points.
+void AddSystematicCovariance(const SystematicModel& model, double pixel_sigma_px,
+                             std::vector<PointRow>& rows);
 
 // Distance between the calibration's and the site's ENU origins, metres.
 double OriginMismatchM(const camera::CameraCalibration& cal, const site::Site& site);

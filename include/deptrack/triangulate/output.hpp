@@ -22,10 +22,13 @@
 //   height_above_runway_m  ellipsoidal height above the DER's ellipsoidal
 //                          height, metres.
 //   sigma_e_m, sigma_n_m, sigma_u_m
-//                          one-sigma uncertainty of E, N, U from the pixel
-//                          noise, metres: sqrt of the diagonal of
-//                          (Σ JᵀJ/σ²)⁻¹ at the point (the Cramér-Rao figure;
-//                          for the linear and midpoint methods a lower bound).
+//                          one-sigma uncertainty of E, N, U, metres: sqrt of
+//                          the diagonal of (Σ JᵀJ/σ²)⁻¹ at the point (the
+//                          pixel noise's Cramér-Rao figure; for the linear
+//                          and midpoint methods a lower bound) plus, unless
+//                          the job turns it off, the errors all frames share
+//                          (calibrations, clock offsets, centroid offset;
+//                          systematic.hpp).
 //   cameras                cameras whose pixels were used, joined by '+'
 //                          ("master+remote"); an interpolated pixel is marked
 //                          with a trailing '~' ("master+remote~").
@@ -68,8 +71,8 @@ struct PointRow {
 };
 
 // Triangulates each instant with at least two present cameras. cameras[i]
-// belongs to paired.cameras[i]; a view's σ is pixel_sigma_px × the sample's
-// sigma_scale.
+// belongs to paired.cameras[i]; a view's σ is the sample's measured sigma_px
+// (pixel_sigma_px when it is 0, unknown) × its sigma_scale.
 std::vector<PointRow> TriangulateInstants(const PairedTracks& paired,
                                           const std::vector<const camera::Camera*>& cameras,
                                           Method method, double pixel_sigma_px,

@@ -44,6 +44,10 @@ struct CameraSample {
   // sqrt((1-a)² + a²) ≤ 1 for an interpolation at fraction a between two
   // independent detections.
   double sigma_scale = 1.0;
+  // The tracker's measured one-sigma centroid noise of the detection(s),
+  // pixels (the root-mean-square of the two for an interpolation); 0 when
+  // not known (the job's pixel_sigma_px is used then).
+  double sigma_px = 0.0;
   bool present() const { return kind != SampleKind::kAbsent; }
 };
 
