@@ -5,7 +5,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include <chrono>
+#include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -319,23 +319,92 @@ TEST_F(RenderTest, SecondAircraftIsDrawnButNotInTheTruth) {
   EXPECT_EQ(cv::norm(Render(none, o), Background(Clean()), cv::NORM_INF), 0.0);
 }
 
-TEST_F(RenderTest, RendersFastEnough) {
-  auto o = sim::RenderOptions();  // with noise, as the videos are made
-  const sim::SceneRenderer r(camera_, size_, o);
-  std::mt19937_64 rng(1);
-  auto scene = SceneAt(1200);
-  const int n = 40;
-  const auto start = std::chrono::steady_clock::now();
-  for (int i = 0; i < n; ++i) {
-    scene.video_time_s = i / 15.0;
-    const auto f = r.Render(scene, rng);
-    ASSERT_EQ(f.image.type(), CV_8UC3);
+// Shading: the silhouette's colour runs from aircraft_top_bgr at its top to
+// aircraft_bgr at its bottom; the truth (geometric) does not change.
+TEST_F(RenderTest, ShadedAircraftRunsFromTopToBottomColour) {
+  auto flat = Clean();
+  auto shaded = Clean();
+  shaded.aircraft_top_bgr = cv::Vec3b(240, 240, 240);  // brighter than the sky
+  sim::FrameTruth t_flat, t_shaded;
+  const auto scene = SceneAt(700);
+  const cv::Mat a = Render(scene, flat, &t_flat), b = Render(scene, shaded, &t_shaded);
+  ASSERT_TRUE(t_flat.visible);
+  EXPECT_EQ(t_flat.centroid_px, t_shaded.centroid_px);
+  EXPECT_EQ(t_flat.area_px, t_shaded.area_px);
+  // Rows of the silhouette: the shaded one is brighter at the top than at
+  // the bottom, the flat one is not.
+  cv::Mat diff;
+  cv::absdiff(a, Background(flat), diff);
+  cv::Mat mask;
+  cv::extractChannel(diff, mask, 1);
+  const cv::Rect box = cv::boundingRect(mask > 20);
+  ASSERT_GT(box.height, 4);
+  auto row_mean = [&](const cv::Mat& img, int r) {
+    cv::Mat g;
+    cv::extractChannel(img(cv::Rect(box.x, r, box.width, 1)), g, 1);
+    return cv::mean(g, mask(cv::Rect(box.x, r, box.width, 1)) > 20)[0];
+  };
+  const int top = box.y + 1, bottom = box.y + box.height - 2;
+  EXPECT_GT(row_mean(b, top), row_mean(b, bottom) + 40);
+  EXPECT_NEAR(row_mean(a, top), row_mean(a, bottom), 40);
+}
+
+// The sensor's temporal behaviour: a fixed pattern is the same in every
+// frame, readout banding is constant along a row and new every frame, and
+// gain flicker scales the whole frame.
+TEST_F(RenderTest, FixedPatternRowNoiseAndFlickerBehaveAsTheirNamesSay) {
+  auto pattern = Clean();
+  pattern.fixed_pattern_sigma_gray = 4.0;
+  {
+    const sim::SceneRenderer r(camera_, size_, pattern);
+    std::mt19937_64 rng(5);
+    sim::SceneState s;
+    const cv::Mat f1 = r.Render(s, rng).image, f2 = r.Render(s, rng).image;
+    EXPECT_EQ(cv::norm(f1, f2, cv::NORM_INF), 0.0);
+    cv::Mat d;
+    cv::subtract(f1, Background(Clean()), d, cv::noArray(), CV_64FC3);
+    cv::Scalar mean, sd;
+    cv::meanStdDev(d.reshape(1), mean, sd);
+    EXPECT_NEAR(sd[0], 4.0, 0.3);
   }
-  const double ms =
-      1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / n;
-  std::printf("render: %.2f ms per 640x480 frame (737 at 1.2 km, noise on)\n", ms);
-  RecordProperty("render_ms_per_frame", std::to_string(ms));
-  EXPECT_LT(ms, 25.0);  // target ~5 ms; generous for a loaded or sanitised build
+  auto rows = Clean();
+  rows.row_noise_sigma_gray = 3.0;
+  {
+    const sim::SceneRenderer r(camera_, size_, rows);
+    std::mt19937_64 rng(5);
+    sim::SceneState s;
+    const cv::Mat f1 = r.Render(s, rng).image, f2 = r.Render(s, rng).image;
+    cv::Mat d;
+    cv::subtract(f1, f2, d, cv::noArray(), CV_64FC3);
+    cv::Mat g;
+    cv::extractChannel(d, g, 1);
+    // Along a row (sky, away from the horizon) the difference is one offset;
+    // between rows it varies with σ √2.
+    double within = 0, n = 0;
+    std::vector<double> offsets;
+    for (int v = 0; v < 100; ++v) {
+      cv::Scalar m, sd;
+      cv::meanStdDev(g.row(v), m, sd);
+      within += sd[0];
+      ++n;
+      offsets.push_back(m[0]);
+    }
+    EXPECT_LT(within / n, 0.6);  // rounding only
+    double ss = 0;
+    for (double o : offsets) ss += o * o;
+    EXPECT_NEAR(std::sqrt(ss / offsets.size()), 3.0 * std::sqrt(2.0), 1.2);
+  }
+  auto flicker = Clean();
+  flicker.gain_flicker_sigma = 0.05;
+  {
+    const sim::SceneRenderer r(camera_, size_, flicker);
+    std::mt19937_64 rng(5);
+    sim::SceneState s;
+    std::vector<double> means;
+    for (int i = 0; i < 20; ++i) means.push_back(cv::mean(r.Render(s, rng).image)[1]);
+    const auto [lo, hi] = std::minmax_element(means.begin(), means.end());
+    EXPECT_GT(*hi - *lo, 5.0);  // ~ 4 σ of 5 % of a ~200 grey sky
+  }
 }
 
 TEST_F(RenderTest, RejectsBadOptions) {

@@ -3,9 +3,11 @@
 
 #include <cmath>
 #include <filesystem>
+#include <set>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/sim/flight.hpp"
+#include "deptrack/sim/matrix.hpp"
 #include "deptrack/sim/scenario.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/video/stamps.hpp"
@@ -418,6 +420,114 @@ TEST(SimRanges, FlightObservationAndTruthOptionsAreChecked) {
               sim::ObserveTrack(cam, {640, 480}, track, obs, "master");
             }).find("clock_offset_s"),
             std::string::npos);
+}
+
+// --- The scenario matrix ------------------------------------------------------
+
+TEST(ScenarioMatrix, CoversTheInstallationsTheTrackerMustWorkOn) {
+  const auto& m = sim::ScenarioMatrix();
+  ASSERT_GE(m.size(), 12u);
+  EXPECT_EQ(m.front().name, "kokc");
+  EXPECT_FALSE(m.front().installation);  // the shipped site, default departure
+  std::set<std::string> placements, types, names;
+  std::set<int> widths;
+  std::set<double> rates;
+  double min_baseline = 1e9, max_baseline = 0, min_f = 1e9, max_f = 0, min_g = 1, max_g = 0;
+  int turning = 0, straight = 0, distractors = 0, low_quality = 0, h264 = 0, bright_top = 0,
+      overcast = 0, temporal_noise = 0, one_sided = 0;
+  for (const auto& e : m) {
+    EXPECT_TRUE(names.insert(e.name).second) << "duplicate entry " << e.name;
+    EXPECT_FALSE(e.description.empty()) << e.name;
+    EXPECT_EQ(e.scenario.Validate(), "") << e.name;
+    EXPECT_EQ(e.video.Validate(), "") << e.name;
+    distractors += e.distractor ? 1 : 0;
+    low_quality += e.video.jpeg_quality < 60 ? 1 : 0;
+    h264 += e.video.codec == "h264" ? 1 : 0;
+    if (!e.installation) continue;
+    const auto& i = *e.installation;
+    EXPECT_EQ(i.Validate(), "") << e.name;
+    placements.insert(std::string(sim::ToString(i.placement)));
+    widths.insert(i.image_width);
+    rates.insert(e.scenario.frame_rate_hz);
+    min_baseline = std::min(min_baseline, i.baseline_m);
+    max_baseline = std::max(max_baseline, i.baseline_m);
+    min_f = std::min(min_f, i.focal_px);
+    max_f = std::max(max_f, i.focal_px);
+    one_sided += i.straddle ? 0 : 1;
+    ASSERT_TRUE(e.scenario.custom) << e.name;
+    const auto& d = *e.scenario.custom;
+    types.insert(d.aircraft);
+    min_g = std::min(min_g, d.climb_gradient);
+    max_g = std::max(max_g, d.climb_gradient);
+    (d.turn_deg != 0 ? turning : straight)++;
+    const auto& look = d.look;
+    if (look.aircraft_top_bgr && (*look.aircraft_top_bgr)[1] > look.sky_horizon_bgr[1])
+      ++bright_top;                              // a silhouette partly brighter than the sky
+    if (look.aircraft_bgr[1] > 120) ++overcast;  // a grey aircraft, low contrast
+    if (look.row_noise_sigma_gray > 0 || look.fixed_pattern_sigma_gray > 0 ||
+        look.gain_flicker_sigma > 0)
+      ++temporal_noise;
+  }
+  EXPECT_EQ(placements, (std::set<std::string>{"start", "middle", "end"}));
+  EXPECT_EQ(widths, (std::set<int>{640, 1280, 1920}));
+  EXPECT_EQ(rates, (std::set<double>{25.0, 30.0}));
+  EXPECT_EQ(types, (std::set<std::string>{"seneca", "737", "747"}));
+  EXPECT_LE(min_baseline, 60);
+  EXPECT_GE(max_baseline, 300);
+  EXPECT_LE(min_f, 1500);
+  EXPECT_GE(max_f, 9000);
+  EXPECT_LE(min_g, 0.03);
+  EXPECT_GE(max_g, 0.12);
+  EXPECT_GE(turning, 3);
+  EXPECT_GE(straight, 3);
+  EXPECT_GE(distractors, 2);
+  EXPECT_GE(low_quality, 1);
+  EXPECT_GE(h264, 1);
+  EXPECT_GE(bright_top, 2);
+  EXPECT_GE(overcast, 2);
+  EXPECT_GE(temporal_noise, 3);
+  EXPECT_GE(one_sided, 2);
+  EXPECT_THROW(sim::MatrixEntryByName("nowhere"), ConfigError);
+}
+
+// Every synthetic installation is a valid site file, its boxes are where
+// the entry says, and both cameras see the calibration flights and the
+// departure (otherwise the entry would measure nothing).
+TEST(ScenarioMatrix, EveryInstallationIsAValidSiteThatSeesItsFlights) {
+  for (const auto& e : sim::ScenarioMatrix()) {
+    if (!e.installation) continue;
+    SCOPED_TRACE(e.name);
+    const auto toml = sim::InstallationSiteToml(e.name, *e.installation, *e.scenario.custom);
+    const auto site = site::SiteFromToml(toml, e.name + "/site.toml");
+    ASSERT_EQ(site.Validate(), "");
+    ASSERT_EQ(site.cameras.size(), 2u);
+    const auto runway = site.Runway();
+    const auto frame = site.Frame();
+    const auto master = runway.FromEnu(frame.EnuFromLla(site.Point("Master box").lla));
+    const auto remote = runway.FromEnu(frame.EnuFromLla(site.Point("Remote box").lla));
+    EXPECT_NEAR(std::hypot(master.cross_m - remote.cross_m, master.along_m - remote.along_m),
+                e.installation->baseline_m, 0.01);
+    if (e.installation->straddle) {
+      EXPECT_GT(master.cross_m, 0);  // the aircraft passes between the boxes
+      EXPECT_LT(remote.cross_m, 0);
+    } else {
+      EXPECT_LT(master.cross_m, 0);
+      EXPECT_LT(remote.cross_m, 0);
+    }
+    const auto sc = sim::MakeScenario(site, e.scenario);
+    EXPECT_EQ(sc.departure_aircraft.name, e.scenario.custom->aircraft);
+    auto in_image = [&](const io::Track2d& t) {
+      int n = 0;
+      for (const auto& o : t.obs) n += o.state == io::DetectionState::kDetected ? 1 : 0;
+      return n;
+    };
+    for (size_t c = 0; c < 2; ++c) {
+      EXPECT_GE(in_image(sc.departure.tracks[c]), 100) << site.cameras[c].name << " departure";
+      int calib = 0;
+      for (const auto& f : sc.calibration_flights) calib += in_image(f.tracks[c]);
+      EXPECT_GE(calib, 200) << site.cameras[c].name << " calibration flights";
+    }
+  }
 }
 
 }  // namespace

@@ -81,6 +81,35 @@ TEST(EvaluateTracking, FramesWithTheAircraftCutByTheEdgeAreNotTrackable) {
   EXPECT_EQ(e.cameras[0].tracked_frames, 15);
 }
 
+// Continuity per range band, and the nearest and farthest trackable and
+// tracked ranges: the aircraft recedes 100 m per frame from 0 to 5.9 km;
+// the tracker only follows it from 1.5 km to 4 km.
+TEST(EvaluateTracking, ContinuityByRangeBandAndTheTrackedRanges) {
+  CameraTruth t{"a", {}};
+  io::Track2d a{"a", TimeBase::kUnixEpoch, {}};
+  for (int f = 0; f < 60; ++f) {
+    TruthFrame tf{f, f * kDt, true, {100.0 + f, 200.0}, 30.0};
+    tf.range_m = 100.0 * f;
+    t.frames.push_back(tf);
+    if (f >= 15 && f <= 40) a.obs.push_back(Det(f, f * kDt, {100.0 + f, 200.0}));
+  }
+  const auto e = EvaluateTracking({a}, {t});
+  const auto& c = e.cameras[0];
+  // Bands [0.3, 1), [1, 2), [2, 3), [3, 5) km: frames 3..9, 10..19, 20..29, 30..49.
+  EXPECT_EQ(c.band_trackable[0], 7);
+  EXPECT_EQ(c.band_tracked[0], 0);
+  EXPECT_EQ(c.band_trackable[1], 10);
+  EXPECT_EQ(c.band_tracked[1], 5);
+  EXPECT_DOUBLE_EQ(c.band_continuity(2), 1.0);
+  EXPECT_EQ(c.band_trackable[3], 20);
+  EXPECT_EQ(c.band_tracked[3], 11);
+  EXPECT_DOUBLE_EQ(c.first_trackable_m, 0.0);
+  EXPECT_DOUBLE_EQ(c.last_trackable_m, 5900.0);
+  EXPECT_DOUBLE_EQ(c.first_tracked_m, 1500.0);
+  EXPECT_DOUBLE_EQ(c.last_tracked_m, 4000.0);
+  EXPECT_NE(FormatTracking(e).find("1.50–4.00"), std::string::npos) << FormatTracking(e);
+}
+
 TEST(EvaluateTracking, ATrackWithoutTruthIsAnInputError) {
   io::Track2d a{"nobody", TimeBase::kUnixEpoch, {}};
   EXPECT_THROW(EvaluateTracking({a}, {MovingTruth("a", 5)}), InputError);

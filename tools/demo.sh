@@ -4,7 +4,9 @@
 # turns, and a departure recorded as video by the master and remote
 # cameras) is calibrated, the departure videos are replayed through the
 # tracking pipeline with the fitted cameras, and the smoothed 3-D track and
-# the 2-D tracks are compared with the truth. Output files go to out/demo/.
+# the 2-D tracks are compared with the truth. The replay is told the
+# departing type (a 737), so positions refer to its reference point.
+# Output files go to out/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -37,7 +39,7 @@ done
 
 echo
 echo "== 4. replay the departure videos: track, fuse, smooth (deptrack replay)"
-$bin replay --site "$site" --calib "$out/master.toml" --calib "$out/remote.toml" \
+$bin replay --site "$site" --calib "$out/master.toml" --calib "$out/remote.toml" --aircraft-type 737 \
   --video master="$out/sim/departure_master.avi" --video remote="$out/sim/departure_remote.avi" \
   --out "$out/replay"
 

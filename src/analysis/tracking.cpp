@@ -102,7 +102,23 @@ TrackingEvaluation EvaluateTracking(const std::vector<io::Track2d>& tracks,
         continue;
       }
       ++c.trackable_frames;
-      if (std::binary_search(tracked.begin(), tracked.end(), f.frame)) ++c.tracked_frames;
+      const bool hit = std::binary_search(tracked.begin(), tracked.end(), f.frame);
+      if (hit) ++c.tracked_frames;
+      if (f.range_m >= 0) {
+        // Departures recede: "first" is the nearest range, "last" the farthest.
+        auto widen = [&](double& lo, double& hi) {
+          lo = lo < 0 ? f.range_m : std::min(lo, f.range_m);
+          hi = std::max(hi, f.range_m);
+        };
+        widen(c.first_trackable_m, c.last_trackable_m);
+        if (hit) widen(c.first_tracked_m, c.last_tracked_m);
+        for (int b = 0; b < kRangeBands; ++b) {
+          if (f.range_m >= kRangeBandEdgesM[b] && f.range_m < kRangeBandEdgesM[b + 1]) {
+            ++c.band_trackable[b];
+            if (hit) ++c.band_tracked[b];
+          }
+        }
+      }
     }
     e.false_tracks += c.false_tracks;
     e.continuity = std::min(e.continuity, c.continuity());
@@ -121,6 +137,26 @@ std::string FormatTracking(const TrackingEvaluation& e) {
                      c.detections, c.false_detections, c.tracks, c.false_tracks);
   s += fmt::format("continuity (worst camera) {:.2f} %, false tracks {}\n", 100 * e.continuity,
                    e.false_tracks);
+  bool ranges = false;
+  for (const auto& c : e.cameras) ranges = ranges || c.first_trackable_m >= 0;
+  if (!ranges) return s;
+  s += "\ncontinuity by range from the camera (trackable frames in brackets):\n\n| camera |";
+  for (int b = 0; b < kRangeBands; ++b)
+    s += fmt::format(" {:g}–{:g} km |", kRangeBandEdgesM[b] / 1000, kRangeBandEdgesM[b + 1] / 1000);
+  s += " trackable from–to km | tracked from–to km |\n|---|";
+  for (int b = 0; b < kRangeBands; ++b) s += "---:|";
+  s += "---:|---:|\n";
+  auto km = [](double m) { return m < 0 ? std::string("–") : fmt::format("{:.2f}", m / 1000); };
+  for (const auto& c : e.cameras) {
+    s += fmt::format("| {} |", c.camera);
+    for (int b = 0; b < kRangeBands; ++b) {
+      s += c.band_trackable[b]
+               ? fmt::format(" {:.1f} % ({}) |", 100 * c.band_continuity(b), c.band_trackable[b])
+               : std::string(" – |");
+    }
+    s += fmt::format(" {}–{} | {}–{} |\n", km(c.first_trackable_m), km(c.last_trackable_m),
+                     km(c.first_tracked_m), km(c.last_tracked_m));
+  }
   return s;
 }
 

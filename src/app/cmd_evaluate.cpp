@@ -26,7 +26,21 @@ struct Options {
   analysis::TrackingOptions tracking;
 };
 
-analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& path) {
+// The per-frame truth of one camera's video; each frame's range is the
+// distance from the camera's lens (as installed) to the GPS truth at the
+// frame's stamp (camera clock: a clock offset of a fraction of a second
+// moves a range by tens of metres, nothing at the scale of the bands).
+analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& path,
+                                 const site::Site& site, const io::TruthTrack& gps) {
+  Eigen::Vector3d lens = Eigen::Vector3d::Zero();
+  bool installed = false;
+  for (const auto& g : site::ComputeInstallationGeometry(site).cameras) {
+    if (g.name == camera) {
+      lens = g.position_enu_m;
+      installed = true;
+    }
+  }
+  const auto frame = site.Frame();
   auto r = video::ReadFrameStamps(path);
   for (const auto& d : r.rejected) spdlog::warn("{}", d.str());
   analysis::CameraTruth t;
@@ -36,12 +50,17 @@ analysis::CameraTruth FrameTruth(const std::string& camera, const std::string& p
       throw InputError(path +
                        ": has no truth columns (visible,u_true_px,v_true_px,area_true_px)"
                        "; only a simulated video's sidecar has them");
+    double range_m = -1.0;
+    if (installed) {
+      if (const auto p = io::InterpolateTruthEnu(gps, frame, s.utc)) range_m = (*p - lens).norm();
+    }
     t.frames.push_back({s.frame,
                         s.utc,
                         s.truth->visible,
                         {s.truth->u_px, s.truth->v_px},
                         s.truth->area_px,
-                        s.truth->whole});
+                        s.truth->whole,
+                        range_m});
   }
   return t;
 }
@@ -74,7 +93,7 @@ int Run(const Options& o) {
     }
     for (const auto& spec : o.frames) {
       const auto [name, path] = SplitNamePath(spec, "--frames");
-      frame_truth.push_back(FrameTruth(name, path));
+      frame_truth.push_back(FrameTruth(name, path, site, truth.value));
     }
     const auto te = analysis::EvaluateTracking(tracks, frame_truth, o.tracking);
     fmt::print(

@@ -6,7 +6,9 @@
 #include "app/checks.hpp"
 #include "app/command.hpp"
 #include "deptrack/core/files.hpp"
+#include "deptrack/sim/matrix.hpp"
 #include "deptrack/sim/scenario.hpp"
+#include "deptrack/site/site.hpp"
 
 namespace deptrack::app {
 namespace {
@@ -17,11 +19,40 @@ struct Options {
   sim::ScenarioOptions scenario;
   bool video = false;
   sim::DepartureVideoOptions video_options;
+  std::string matrix;  // a scenario matrix entry
+  bool list_matrix = false;
 };
 
-int Run(const Options& o) {
+int Run(Options o) {
+  if (o.list_matrix) {
+    fmt::print("{}", sim::DescribeMatrix());
+    return kExitOk;
+  }
   files::EnsureWritableDirectory(o.out, "--out");
-  const auto site = site::LoadSite(o.site);
+  site::Site site;
+  if (!o.matrix.empty()) {
+    const auto& entry = sim::MatrixEntryByName(o.matrix);
+    const auto seed = o.scenario.seed;
+    o.scenario = entry.scenario;
+    o.scenario.seed = seed;
+    const auto max_seconds = o.video_options.max_seconds;
+    o.video_options = entry.video;
+    o.video_options.max_seconds = max_seconds;
+    if (entry.installation) {
+      // The generated site is written beside the data, and read back through
+      // the loader like any site file.
+      o.site = o.out + "/site.toml";
+      const auto toml =
+          sim::InstallationSiteToml(entry.name, *entry.installation, *entry.scenario.custom);
+      files::WriteFileAtomically(o.site, toml);
+      site = site::SiteFromToml(toml, o.site);
+    } else {
+      site = site::LoadSite(o.site);
+    }
+    fmt::print("scenario matrix entry {}: {}\n  site: {}\n", entry.name, entry.description, o.site);
+  } else {
+    site = site::LoadSite(o.site);
+  }
   const auto scenario = sim::MakeScenario(site, o.scenario);
   const auto files = sim::WriteScenario(o.out, scenario, site);
   fmt::print("simulated {} calibration flights and a departure for {} ({} cameras)\n",
@@ -36,7 +67,8 @@ int Run(const Options& o) {
   fmt::print("wrote {} files to {}/\n", files.size(), o.out);
   if (o.video) {
     fmt::print("rendering the {} departure ({}) for every camera, codec {}...\n",
-               o.scenario.departure, scenario.departure_aircraft.name, o.video_options.codec);
+               o.scenario.custom ? "custom" : o.scenario.departure,
+               scenario.departure_aircraft.name, o.video_options.codec);
     const auto videos =
         sim::WriteDepartureVideos(o.out, scenario, site, o.scenario, o.video_options);
     for (const auto& v : videos.videos) {
@@ -59,9 +91,20 @@ int Run(const Options& o) {
 const bool kRegistered = RegisterCommand(
     "simulate", "Write a simulated calibration + departure data set for a site", [](CLI::App& sub) {
       auto o = std::make_shared<Options>();
-      sub.add_option("--site", o->site, "site file")
-          ->capture_default_str()
-          ->check(CLI::ExistingFile);
+      auto* site_opt = sub.add_option("--site", o->site, "site file")
+                           ->capture_default_str()
+                           ->check(CLI::ExistingFile);
+      sub.add_option("--matrix", o->matrix,
+                     "an entry of the scenario matrix (see --list-matrix): its installation "
+                     "(written to <out>/site.toml), departure, frame rate, look and video "
+                     "options; --seed and --video-seconds still apply")
+          ->check(CLI::IsMember([] {
+            std::vector<std::string> names;
+            for (const auto& e : sim::ScenarioMatrix()) names.push_back(e.name);
+            return names;
+          }()))
+          ->excludes(site_opt);
+      sub.add_flag("--list-matrix", o->list_matrix, "print the scenario matrix and exit");
       sub.add_option("--out", o->out, "output directory")->capture_default_str();
       sub.add_option("--seed", o->scenario.seed, "random seed")
           ->capture_default_str()

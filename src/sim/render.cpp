@@ -225,6 +225,27 @@ void Blend(cv::Mat& img, const Coverage& c, const cv::Vec3b& colour) {
   }
 }
 
+// Blends a colour that runs from `top` at the coverage's first row to
+// `bottom` at its last.
+void BlendShaded(cv::Mat& img, const Coverage& c, const cv::Vec3b& top, const cv::Vec3b& bottom) {
+  for (int r = 0; r < c.h; ++r) {
+    const float w = c.h > 1 ? static_cast<float>(r) / static_cast<float>(c.h - 1) : 1.0f;
+    float colour[3];
+    for (int ch = 0; ch < 3; ++ch)
+      colour[ch] = static_cast<float>(top[ch]) + w * (static_cast<float>(bottom[ch]) - top[ch]);
+    auto* px = img.ptr<cv::Vec3b>(c.y0 + r) + c.x0;
+    const float* a = c.cov.data() + static_cast<size_t>(r) * c.w;
+    for (int i = 0; i < c.w; ++i) {
+      const float alpha = std::min(a[i], 1.0f);
+      if (alpha <= 0.0f) continue;
+      for (int ch = 0; ch < 3; ++ch) {
+        const float v = px[i][ch] + alpha * (colour[ch] - px[i][ch]);
+        px[i][ch] = static_cast<uchar>(std::lround(v));
+      }
+    }
+  }
+}
+
 std::vector<Eigen::Vector2d> Disc(const Eigen::Vector2d& c, double rx, double ry, int n) {
   std::vector<Eigen::Vector2d> pts;
   for (int k = 0; k < n; ++k) {
@@ -254,6 +275,12 @@ std::string RenderOptions::Validate() const {
   if (bird_count > 0 && !(bird_speed_px_s > 0 && bird_speed_px_s <= 1e5))
     return "bird_speed_px_s must be in (0, 1e5]";
   if (!(shake_sigma_px >= 0 && shake_sigma_px < 50)) return "shake_sigma_px must be in [0, 50)";
+  if (!(row_noise_sigma_gray >= 0 && row_noise_sigma_gray < 50))
+    return "row_noise_sigma_gray must be in [0, 50)";
+  if (!(fixed_pattern_sigma_gray >= 0 && fixed_pattern_sigma_gray < 50))
+    return "fixed_pattern_sigma_gray must be in [0, 50)";
+  if (!(gain_flicker_sigma >= 0 && gain_flicker_sigma < 0.5))
+    return "gain_flicker_sigma must be in [0, 0.5)";
   if (!occluder_px.empty() && occluder_px.size() < 3)
     return "occluder_px needs at least 3 vertices";
   for (size_t i = 1; i < second_track.size(); ++i)
@@ -352,6 +379,16 @@ SceneRenderer::SceneRenderer(const camera::Camera& camera, camera::ImageSize siz
     b.period_px = W + 40.0 + W * unit(rng);  // a gap between crossings
     b.phase_px = unit(rng) * b.period_px;
     birds_.push_back(b);
+  }
+  if (o_.fixed_pattern_sigma_gray > 0) {
+    // Its own generator, so that the scenes without it stay as they were.
+    cv::RNG pattern_rng(o_.scene_seed * 7919 + 13);
+    cv::Mat pattern(H, W, CV_32FC3);
+    pattern_rng.fill(pattern, cv::RNG::NORMAL, 0.0, o_.fixed_pattern_sigma_gray);
+    cv::Mat bg;
+    background_.convertTo(bg, CV_32FC3);
+    bg += pattern;
+    bg.convertTo(background_, CV_8UC3);
   }
 }
 
@@ -461,7 +498,12 @@ RenderedFrame SceneRenderer::Render(const SceneState& state, std::mt19937_64& rn
       const auto polys =
           ProjectAircraft(camera_, size_, body, pose, axis, &out.truth.reference_px, &cut);
       const Coverage c = Rasterize(polys, occluders, size_, o_.subsamples);
-      if (!c.empty()) Blend(img, c, o_.aircraft_bgr);
+      if (!c.empty()) {
+        if (o_.aircraft_top_bgr)
+          BlendShaded(img, c, *o_.aircraft_top_bgr, o_.aircraft_bgr);
+        else
+          Blend(img, c, o_.aircraft_bgr);
+      }
       out.truth.unoccluded_area_px = c.unoccluded_area;
       out.truth.area_px = c.area;
       out.truth.whole = !cut && c.area >= 0.999 * c.unoccluded_area;
@@ -510,6 +552,21 @@ RenderedFrame SceneRenderer::Render(const SceneState& state, std::mt19937_64& rn
     const cv::Mat window(H, W, CV_16SC3,
                          const_cast<std::int16_t*>(noise_table_.ptr<std::int16_t>()) + pick(rng));
     cv::add(img, window, img, cv::noArray(), CV_8UC3);
+  }
+  if (o_.row_noise_sigma_gray > 0 || o_.gain_flicker_sigma > 0) {
+    // Drawn after everything else, so that scenes without them stay as
+    // they were. Offsets per row (all channels), then one gain per frame.
+    std::normal_distribution<double> n01(0.0, 1.0);
+    cv::Mat f;
+    img.convertTo(f, CV_32FC3,
+                  o_.gain_flicker_sigma > 0 ? 1.0 + o_.gain_flicker_sigma * n01(rng) : 1.0);
+    if (o_.row_noise_sigma_gray > 0) {
+      for (int v = 0; v < H; ++v) {
+        const float d = static_cast<float>(o_.row_noise_sigma_gray * n01(rng));
+        f.row(v) += cv::Scalar(d, d, d);
+      }
+    }
+    f.convertTo(img, CV_8UC3);
   }
   out.image = img;
   return out;

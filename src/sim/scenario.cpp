@@ -70,6 +70,19 @@ std::vector<StateEnu> ParallelLanding(const geo::RunwayFrame& runway, TimeNs t0,
   return out;
 }
 
+// Roll and speeds of a custom departure by type (as the named departures').
+FlightShape CustomShape(const DepartureSpec& d) {
+  FlightShape f = kDeparture;
+  if (d.aircraft == "seneca") f = kSenecaDeparture;
+  if (d.aircraft == "747") f = kTurnDeparture;
+  f.jet = d.aircraft != "seneca";
+  f.climb_gradient = d.climb_gradient;
+  f.turn_deg = d.turn_deg;
+  f.turn_height_m = d.turn_deg == 0.0 ? 1e9 : d.turn_height_m;
+  f.lateral_offset_m = d.lateral_offset_m;
+  return f;
+}
+
 const FlightShape& DepartureShape(const std::string& kind) {
   if (kind == "seneca") return kSenecaDeparture;
   if (kind == "turn") return kTurnDeparture;
@@ -114,6 +127,22 @@ std::string ScenarioOptions::Validate() const {
   const auto known = KnownDepartures();
   if (std::find(known.begin(), known.end(), departure) == known.end())
     return fmt::format("departure '{}' is not one of {}", departure, fmt::join(known, ", "));
+  if (custom) {
+    if (const auto msg = custom->Validate(); !msg.empty()) return "departure: " + msg;
+  }
+  return "";
+}
+
+std::string DepartureSpec::Validate() const {
+  const auto known = KnownAircraftNames();
+  if (std::find(known.begin(), known.end(), aircraft) == known.end())
+    return fmt::format("aircraft '{}' is not one of {}", aircraft, fmt::join(known, ", "));
+  if (!(climb_gradient >= 0.01 && climb_gradient <= 0.3))
+    return fmt::format("climb_gradient = {} must be in [0.01, 0.3]", climb_gradient);
+  if (!(std::abs(turn_deg) <= 180)) return "turn_deg must be within ±180 degrees";
+  if (!(turn_height_m > 0)) return "turn_height_m must be > 0";
+  if (!(std::abs(lateral_offset_m) <= 2000)) return "lateral_offset_m must be within ±2000 m";
+  if (const auto msg = look.Validate(); !msg.empty()) return "look: " + msg;
   return "";
 }
 
@@ -127,6 +156,23 @@ std::string DepartureVideoOptions::Validate() const {
   }
   if (!(max_range_m > 0 && max_range_m <= 50000)) return "max_range_m must be in (0, 50000] m";
   return "";
+}
+
+std::vector<StateEnu> NominalDeparture(const geo::RunwayFrame& runway, const DepartureSpec& spec) {
+  if (const auto msg = spec.Validate(); !msg.empty()) throw ConfigError("departure: " + msg);
+  const FlightShape shape = CustomShape(spec);
+  DepartureOptions d;
+  d.rate_hz = 10.0;
+  d.duration_s = 200.0;
+  d.roll_accel_mps2 = shape.roll_accel_mps2;
+  d.rotate_speed_mps = shape.rotate_speed_mps;
+  d.climb_speed_mps = shape.climb_speed_mps;
+  d.climb_gradient = shape.climb_gradient;
+  d.turn_height_m = shape.turn_height_m;
+  d.turn_deg = shape.turn_deg;
+  d.lateral_offset_m = shape.lateral_offset_m;
+  d.jitter_accel_mps2 = 0.0;
+  return SimulateDeparture(runway, d);
 }
 
 std::vector<std::string> KnownDepartures() { return {"default", "seneca", "turn", "hard"}; }
@@ -162,9 +208,7 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
   }
   const auto runway = site.Runway();
   const auto frame = site.Frame();
-  auto fly = [&](const FlightShape& shape, int index, double span_m) {
-    SimulatedFlight f;
-    f.name = shape.name;
+  auto departure_options = [&](const FlightShape& shape, int index) {
     DepartureOptions d;
     d.t0 = o.t0 + index * 600 * kNsPerSecond;  // ten minutes apart
     d.roll_accel_mps2 = shape.roll_accel_mps2;
@@ -176,6 +220,12 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
     d.lateral_offset_m = shape.lateral_offset_m;
     d.duration_s = 170.0;
     d.seed = o.seed * 1000 + static_cast<std::uint64_t>(index);
+    return d;
+  };
+  auto fly = [&](const FlightShape& shape, int index, double span_m) {
+    SimulatedFlight f;
+    f.name = shape.name;
+    const DepartureOptions d = departure_options(shape, index);
     f.states = SimulateDeparture(runway, d);
     f.truth = ToTruthTrack(f.states, frame, o.truth_rate_hz, TimeBase::kUnixEpoch);
     for (size_t c = 0; c < cams.size(); ++c) {
@@ -196,24 +246,75 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
     return f;
   };
   int index = 0;
-  for (const auto& shape : kCalibrationFlights)
+  // A custom departure's calibration flights climb at gradients scaled to
+  // it (0.8, 0.95 and 1.1 times its gradient), so that they cross the part
+  // of the image the departure crosses (a long lens sees only a degree or
+  // two around the departure path).
+  //
+  // Where they turn is chosen from what the cameras see: each flight is
+  // first flown straight, and it turns at the height it has at 60, 75 and
+  // 90 % of the stretch that every camera sees. A narrow lens aimed far out
+  // would otherwise lose the flights in their turns before they reach its
+  // view, and a wide one would see no turn at all.
+  const double calib_scale = o.custom ? o.custom->climb_gradient / 0.05 : 1.0;  // turn heights
+  constexpr double kTurnFraction[] = {0.6, 0.75, 0.9};
+  constexpr double kGradientFactor[] = {0.8, 0.95, 1.1};
+  for (auto shape : kCalibrationFlights) {
+    shape.turn_height_m *= calib_scale;
+    if (o.custom && o.custom->turn_deg != 0.0) {
+      // A turning departure: the cameras are aimed along its turned path,
+      // so the flights turn the same way, by 0.8, 1 and 1.2 times its turn,
+      // from about its turn height.
+      shape.climb_gradient = kGradientFactor[index] * o.custom->climb_gradient;
+      constexpr double kTurnFactor[] = {0.8, 1.0, 1.2};
+      shape.turn_deg = kTurnFactor[index] * o.custom->turn_deg;
+      shape.turn_height_m = o.custom->turn_height_m * (0.9 + 0.1 * index);
+    } else if (o.custom) {
+      shape.climb_gradient = kGradientFactor[index] * o.custom->climb_gradient;
+      FlightShape straight = shape;
+      straight.turn_height_m = 1e9;
+      double h_first = -1, h_last = -1;
+      for (const auto& st : SimulateDeparture(runway, departure_options(straight, index))) {
+        bool everywhere = true;
+        for (size_t c = 0; c < cams.size() && everywhere; ++c) {
+          const auto px = cams[c].Project(st.p_enu_m);
+          const auto& install = site.cameras[c];
+          everywhere =
+              px && camera::ImageSize{install.image_width, install.image_height}.Contains(*px);
+        }
+        if (!everywhere) continue;
+        const double h = runway.FromEnu(st.p_enu_m).height_m;
+        if (h_first < 0) h_first = h;
+        h_last = h;
+      }
+      if (h_last > h_first + 1.0) {
+        const double f = kTurnFraction[index];
+        shape.turn_height_m = std::max(5.0, h_first + f * (h_last - h_first));
+      }
+    }
     sc.calibration_flights.push_back(fly(shape, index++, o.span_m));
-  const FlightShape& dep = DepartureShape(o.departure);
-  sc.departure_aircraft = AircraftByName(o.departure == "default" || o.departure == "hard"
-                                             ? "737"
-                                             : (o.departure == "seneca" ? "seneca" : "747"));
-  // The default departure keeps the span it always had (other results
-  // depend on it); the others take their type's.
-  const double dep_span_m =
-      o.departure == "default"
-          ? o.jet_span_m
-          : (o.departure == "seneca" ? o.span_m : sc.departure_aircraft.span_m);
-  sc.departure = fly(dep, index, dep_span_m);
+  }
+  if (o.custom) {
+    sc.departure_aircraft = AircraftByName(o.custom->aircraft);
+    sc.departure = fly(CustomShape(*o.custom), index, sc.departure_aircraft.span_m);
+  } else {
+    sc.departure_aircraft = AircraftByName(o.departure == "default" || o.departure == "hard"
+                                               ? "737"
+                                               : (o.departure == "seneca" ? "seneca" : "747"));
+    // The default departure keeps the span it always had (other results
+    // depend on it); the others take their type's.
+    const double dep_span_m =
+        o.departure == "default"
+            ? o.jet_span_m
+            : (o.departure == "seneca" ? o.span_m : sc.departure_aircraft.span_m);
+    sc.departure = fly(DepartureShape(o.departure), index, dep_span_m);
+  }
+  const bool distractors = o.custom ? o.custom->distractors : o.departure == "hard";
 
   for (size_t c = 0; c < cams.size(); ++c) {
-    RenderOptions r;
+    RenderOptions r = o.custom ? o.custom->look : RenderOptions{};
     r.scene_seed = o.seed * 100 + c;
-    if (o.departure == "hard") {
+    if (distractors) {
       r.clouds = true;
       r.illumination_step = true;
       r.illumination_step_time_s = 45.0;  // while the aircraft climbs out

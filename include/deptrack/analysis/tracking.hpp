@@ -21,9 +21,15 @@ struct TruthFrame {
   TimeNs t = 0;
   bool visible = false;  // in front of the camera and inside the image
   Eigen::Vector2d px{0, 0};
-  double area_px = 0.0;  // silhouette area, pixels
-  bool whole = true;     // the whole silhouette is in the image and unhidden
+  double area_px = 0.0;   // silhouette area, pixels
+  bool whole = true;      // the whole silhouette is in the image and unhidden
+  double range_m = -1.0;  // camera → aircraft, metres; < 0 = unknown (no range bands)
 };
+
+// The range bands continuity is reported in, metres: [0.3, 1), [1, 2),
+// [2, 3), [3, 5) km.
+inline constexpr double kRangeBandEdgesM[] = {300.0, 1000.0, 2000.0, 3000.0, 5000.0};
+inline constexpr int kRangeBands = 4;
 
 struct CameraTruth {
   std::string camera;
@@ -55,6 +61,17 @@ struct CameraTracking {
   int false_detections = 0;
   int tracks = 0;
   int false_tracks = 0;
+  // Per range band (kRangeBandEdgesM), of the trackable frames with a range.
+  int band_trackable[kRangeBands] = {0, 0, 0, 0};
+  int band_tracked[kRangeBands] = {0, 0, 0, 0};
+  // Nearest and farthest range at which the aircraft was trackable (whole in
+  // view at >= min_area_px in every camera) and at which it was tracked; -1
+  // when there is none or no range is known.
+  double first_trackable_m = -1, last_trackable_m = -1;
+  double first_tracked_m = -1, last_tracked_m = -1;
+  double band_continuity(int b) const {
+    return band_trackable[b] ? static_cast<double>(band_tracked[b]) / band_trackable[b] : 0.0;
+  }
   double continuity() const {
     return trackable_frames ? static_cast<double>(tracked_frames) / trackable_frames : 0.0;
   }

@@ -37,11 +37,19 @@ struct RenderOptions {
   // Sensor noise per pixel and channel, gray levels. Drawn once per renderer
   // into a table; each frame adds a window of it at a random offset.
   double noise_sigma_gray = 2.0;
+  // The sensor's temporal behaviour beyond white noise, all off by default:
+  double row_noise_sigma_gray = 0.0;      // per-row offset redrawn every frame (readout banding)
+  double fixed_pattern_sigma_gray = 0.0;  // per-pixel offset, fixed for the whole video
+  double gain_flicker_sigma = 0.0;        // per-frame global gain jitter (auto exposure), fraction
   // Colours, BGR.
   cv::Vec3b sky_horizon_bgr{228, 222, 214};  // pale haze at the horizon
   cv::Vec3b sky_high_bgr{208, 170, 128};     // bluer sky 10° up
   cv::Vec3b ground_bgr{72, 112, 98};         // grass
   cv::Vec3b aircraft_bgr{72, 76, 80};        // underside against the sky
+  // Shading: when set, the aircraft's colour runs from this at the top row
+  // of its silhouette to aircraft_bgr at the bottom (sunlit upper surfaces
+  // over a shadowed belly, or the reverse), so the silhouette is not flat.
+  std::optional<cv::Vec3b> aircraft_top_bgr;
   // Apparent elevation of the ground line (distant trees, terrain), degrees;
   // 0 = the geometric horizon.
   double horizon_elevation_deg = 0.0;

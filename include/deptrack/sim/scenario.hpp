@@ -5,6 +5,7 @@
 // site. What `deptrack simulate` writes and the demo and benchmarks use.
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,23 @@ inline constexpr double kMaxRateHz = 1000.0;
 inline constexpr double kMaxClockOffsetS = 86400.0;  // |clock_offset_s|, a day
 inline constexpr double kMaxVideoSeconds = 3600.0;   // DepartureVideoOptions::max_seconds
 inline constexpr TimeNs kMaxStartNs = 4102444800LL * kNsPerSecond;  // t0 before 2100-01-01
+
+// A validation departure of any type and shape (the scenario matrix, see
+// sim/matrix.hpp); ScenarioOptions::custom replaces the named departures.
+struct DepartureSpec {
+  std::string aircraft = "737";   // a KnownAircraftNames() type; sets the roll and speeds
+  double climb_gradient = 0.07;   // 0.01 .. 0.3
+  double turn_deg = 0.0;          // heading change, positive right, |.| <= 180
+  double turn_height_m = 1e9;     // height where the turn starts
+  double lateral_offset_m = 0.0;  // cross-track offset of the path, right +
+  bool distractors = false;       // the hard cases of departure "hard" (clouds, birds, ...)
+  RenderOptions look;             // colours, shading, noise of both cameras' videos
+  std::string Validate() const;   // empty when valid, else names the field
+};
+
+// The departure `spec` describes, flown without the random jitter (the
+// nominal path an installation is aimed at).
+std::vector<StateEnu> NominalDeparture(const geo::RunwayFrame& runway, const DepartureSpec& spec);
 
 struct ScenarioOptions {
   std::uint64_t seed = 42;                // 0 .. kMaxSeed
@@ -55,6 +73,10 @@ struct ScenarioOptions {
   //            a second aircraft landing on a parallel runway 350 m to the
   //            left, and a pole in front of each camera across the path.
   std::string departure = "default";
+  // When set, the departure is this one instead of `departure`, and the
+  // calibration flights climb at gradients scaled to it (so that they cross
+  // the same part of the image as the departure does).
+  std::optional<DepartureSpec> custom;
   // Empty when valid, else a message naming the field.
   std::string Validate() const;
 };
