@@ -81,9 +81,8 @@ for e in "${entries[@]}"; do
   cat "$d/report.txt"
   echo "($(($(date +%s) - t0)) s)"
   awk -v e="$e" -v crb="${crb:-?}" '
-    /^overall:/ { h = $4 " / " $7; v = $10 " / " $13; gsub(/,/, "", h); gsub(/;/, "", h); gsub(/,/, "", v) }
+    /^overall:/ { h = $4 " / " $7; v = $11 " / " $14; gsub(/[,;]/, "", h); gsub(/[,;]/, "", v) }
     /inside the reported 3σ/ { cov = $0; sub(/.*3σ[^:]*: */, "", cov) }
-    /^\| master \| [0-9]/ && !m2 { m2 = 1 } 
     /^continuity by range/ { bands = 1 }
     bands && /^\| master \|/ { split($0, a, "|"); cm = a[3] "/" a[4] "/" a[5] "/" a[6]; fm = a[7]; tm = a[8] }
     bands && /^\| remote \|/ { split($0, a, "|"); cr = a[3] "/" a[4] "/" a[5] "/" a[6] }

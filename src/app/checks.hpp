@@ -18,6 +18,8 @@
 #include <utility>
 #include <vector>
 
+#include "deptrack/io/dissertation_csv.hpp"
+
 namespace deptrack::app::checks {
 
 // An interval of real numbers; closed at each end unless told otherwise.
@@ -132,6 +134,18 @@ inline CLI::Option* EachReal(CLI::Option* opt, Interval r, const std::string& un
   const std::string desc = "each " + Describe(r, unit);
   opt->check(CLI::Validator([](std::string&) { return std::string(); }, desc));
   return opt;
+}
+
+// The column names of a combined (Appendix C1) file, comma-separated: the
+// reader's own check, so a bad name is a usage error naming it.
+inline CLI::Validator CombinedColumns() {
+  return CLI::Validator(
+      [](std::string& text) {
+        std::string error;
+        if (!io::CombinedLayoutFromNames(io::SplitColumnNames(text), false, &error)) return error;
+        return std::string();
+      },
+      "NAMES");
 }
 
 }  // namespace deptrack::app::checks

@@ -138,14 +138,7 @@ const bool kRegistered = RegisterCommand(
                      "Column names of --combined files in file order, comma-separated (overrides a "
                      "header; default: the header, or " +
                          std::string(io::kDefaultCombinedColumns) + ")")
-          ->check(CLI::Validator(
-              [](std::string& text) {
-                std::string error;
-                if (!io::CombinedLayoutFromNames(io::SplitColumnNames(text), false, &error))
-                  return error;
-                return std::string();
-              },
-              "NAMES"));
+          ->check(checks::CombinedColumns());
       sub.add_option("--geoid-separation", a->geoid_separation_m,
                      "Geoid separation N, metres, for MSL truth heights (default: the site's)")
           ->check(checks::Real(-site::limits::kMaxGeoidSeparationM,

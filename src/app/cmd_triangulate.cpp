@@ -105,14 +105,7 @@ const bool kRegistered = RegisterCommand(
           ->check(checks::Real(0, io::kMaxRowRate, "rows/s"));
       sub.add_option("--columns", o->columns,
                      "Column names of the --combined file in file order (see calibrate --columns)")
-          ->check(CLI::Validator(
-              [](std::string& text) {
-                std::string error;
-                if (!io::CombinedLayoutFromNames(io::SplitColumnNames(text), false, &error))
-                  return error;
-                return std::string();
-              },
-              "NAMES"));
+          ->check(checks::CombinedColumns());
       sub.add_option("--site", o->site, "Site file (runway frame; ENU origin must match)")
           ->capture_default_str();
       sub.add_option("--method", o->method, "optimal, linear or midpoint")->capture_default_str();

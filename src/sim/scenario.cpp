@@ -70,6 +70,20 @@ std::vector<StateEnu> ParallelLanding(const geo::RunwayFrame& runway, TimeNs t0,
   return out;
 }
 
+// The trajectory options of a flight shape (rate, duration, time and seed
+// are the caller's).
+DepartureOptions ShapeOptions(const FlightShape& shape) {
+  DepartureOptions d;
+  d.roll_accel_mps2 = shape.roll_accel_mps2;
+  d.rotate_speed_mps = shape.rotate_speed_mps;
+  d.climb_speed_mps = shape.climb_speed_mps;
+  d.climb_gradient = shape.climb_gradient;
+  d.turn_height_m = shape.turn_height_m;
+  d.turn_deg = shape.turn_deg;
+  d.lateral_offset_m = shape.lateral_offset_m;
+  return d;
+}
+
 // Roll and speeds of a custom departure by type (as the named departures').
 FlightShape CustomShape(const DepartureSpec& d) {
   FlightShape f = kDeparture;
@@ -160,17 +174,9 @@ std::string DepartureVideoOptions::Validate() const {
 
 std::vector<StateEnu> NominalDeparture(const geo::RunwayFrame& runway, const DepartureSpec& spec) {
   if (const auto msg = spec.Validate(); !msg.empty()) throw ConfigError("departure: " + msg);
-  const FlightShape shape = CustomShape(spec);
-  DepartureOptions d;
+  DepartureOptions d = ShapeOptions(CustomShape(spec));
   d.rate_hz = 10.0;
   d.duration_s = 200.0;
-  d.roll_accel_mps2 = shape.roll_accel_mps2;
-  d.rotate_speed_mps = shape.rotate_speed_mps;
-  d.climb_speed_mps = shape.climb_speed_mps;
-  d.climb_gradient = shape.climb_gradient;
-  d.turn_height_m = shape.turn_height_m;
-  d.turn_deg = shape.turn_deg;
-  d.lateral_offset_m = shape.lateral_offset_m;
   d.jitter_accel_mps2 = 0.0;
   return SimulateDeparture(runway, d);
 }
@@ -209,15 +215,8 @@ Scenario MakeScenario(const site::Site& site, const ScenarioOptions& o) {
   const auto runway = site.Runway();
   const auto frame = site.Frame();
   auto departure_options = [&](const FlightShape& shape, int index) {
-    DepartureOptions d;
+    DepartureOptions d = ShapeOptions(shape);
     d.t0 = o.t0 + index * 600 * kNsPerSecond;  // ten minutes apart
-    d.roll_accel_mps2 = shape.roll_accel_mps2;
-    d.rotate_speed_mps = shape.rotate_speed_mps;
-    d.climb_speed_mps = shape.climb_speed_mps;
-    d.climb_gradient = shape.climb_gradient;
-    d.turn_height_m = shape.turn_height_m;
-    d.turn_deg = shape.turn_deg;
-    d.lateral_offset_m = shape.lateral_offset_m;
     d.duration_s = 170.0;
     d.seed = o.seed * 1000 + static_cast<std::uint64_t>(index);
     return d;
