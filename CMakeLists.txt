@@ -42,6 +42,13 @@ if(DEPTRACK_SANITIZE)
   set(DEPTRACK_SAN_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_compile_options(${DEPTRACK_SAN_FLAGS})
   add_link_options(${DEPTRACK_SAN_FLAGS})
+  # Under __SANITIZE_ADDRESS__ Eigen switches to its own aligned allocator,
+  # but Debian's Ceres was built with plain malloc: a dynamic Eigen matrix
+  # allocated by our copy of an inline function and freed by Ceres's (as in
+  # ceres::Covariance::GetCovarianceMatrix) is then a bad free. glibc's
+  # malloc is 16-byte aligned, all that Eigen needs here, so keep Eigen's
+  # allocator the one Ceres uses.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 if(DEPTRACK_FUZZ)
@@ -55,6 +62,7 @@ if(DEPTRACK_FUZZ)
                          -fno-omit-frame-pointer)
   add_compile_options(-fsanitize=fuzzer-no-link ${DEPTRACK_SAN_FLAGS})
   add_link_options(${DEPTRACK_SAN_FLAGS})
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)  # see DEPTRACK_SANITIZE above
 endif()
 
 # The one library that holds all logic. Sources are globbed so that adding a
