@@ -92,6 +92,21 @@ namespace {
 constexpr std::array<std::string_view, 11> kPinholeKeys = {
     "east_m",   "north_m", "up_m",  "yaw_deg", "pitch_deg", "roll_deg",
     "focal_px", "cx_px",   "cy_px", "k1",      "k2"};
+// The pinhole's parameters in kPinholeKeys order.
+std::array<double, 11> PinholeValues(const PinholeParams& p) {
+  return {p.position_enu_m.x(),
+          p.position_enu_m.y(),
+          p.position_enu_m.z(),
+          p.attitude.yaw_deg,
+          p.attitude.pitch_deg,
+          p.attitude.roll_deg,
+          p.focal_px,
+          p.principal_point_px.x(),
+          p.principal_point_px.y(),
+          p.k1,
+          p.k2};
+}
+
 constexpr std::array<std::string_view, 11> kDltNames = {"c11", "c12", "c13", "c14", "c21", "c22",
                                                         "c23", "c24", "c31", "c32", "c33"};
 
@@ -157,17 +172,7 @@ std::optional<Problem> Check(const CameraCalibration& cal) {
   }
   if (cal.pinhole) {
     const PinholeParams& p = *cal.pinhole;
-    const std::array<double, 11> v = {p.position_enu_m.x(),
-                                      p.position_enu_m.y(),
-                                      p.position_enu_m.z(),
-                                      p.attitude.yaw_deg,
-                                      p.attitude.pitch_deg,
-                                      p.attitude.roll_deg,
-                                      p.focal_px,
-                                      p.principal_point_px.x(),
-                                      p.principal_point_px.y(),
-                                      p.k1,
-                                      p.k2};
+    const std::array<double, 11> v = PinholeValues(p);
     for (size_t i = 0; i < v.size(); ++i) {
       if (!finite(v[i]))
         return Problem{"pinhole." + std::string(kPinholeKeys[i]), "must be finite"};
@@ -535,18 +540,8 @@ std::vector<std::string> CameraCalibration::ModelParameterNames() const {
 std::vector<double> CameraCalibration::ModelParameterValues() const {
   if (preferred == ModelKind::kPinhole) {
     if (!pinhole) throw InputError(fmt::format("calibration '{}' has no pinhole", name));
-    const PinholeParams& p = *pinhole;
-    return {p.position_enu_m.x(),
-            p.position_enu_m.y(),
-            p.position_enu_m.z(),
-            p.attitude.yaw_deg,
-            p.attitude.pitch_deg,
-            p.attitude.roll_deg,
-            p.focal_px,
-            p.principal_point_px.x(),
-            p.principal_point_px.y(),
-            p.k1,
-            p.k2};
+    const auto v = PinholeValues(*pinhole);
+    return {v.begin(), v.end()};
   }
   if (!dlt) throw InputError(fmt::format("calibration '{}' has no DLT", name));
   const Eigen::Matrix<double, 11, 1> c = Dlt(*dlt).Parameters();

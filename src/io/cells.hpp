@@ -97,4 +97,17 @@ inline std::optional<ParsedTime> Time(const std::vector<std::string_view>& cells
   return std::nullopt;
 }
 
+// Every row of a file must have the time base of its first row (a bare time
+// of day, or full dates).
+struct TimeBaseGuard {
+  std::optional<TimeBase> base;
+  // Returns an error message when `b` differs from the first row's base.
+  std::optional<std::string> Check(TimeBase b) {
+    if (!base) base = b;
+    if (*base != b)
+      return std::string("mixes a bare time of day with full dates; use one kind per file");
+    return std::nullopt;
+  }
+};
+
 }  // namespace deptrack::io::cells

@@ -357,7 +357,7 @@ ReadResult<CombinedFlight> ParseCombinedCsv(const std::string& text, const std::
   ReadResult<CombinedFlight> result;
   std::vector<Row> rows;
   std::vector<int> row_lines;
-  std::optional<TimeBase> base;
+  cells::TimeBaseGuard guard;
   for (size_t i = has_header ? first + 1 : first; i < lines.size(); ++i) {
     if (csv::IsBlankOrComment(lines[i])) continue;
     const int line_no = static_cast<int>(i + 1);
@@ -375,9 +375,8 @@ ReadResult<CombinedFlight> ParseCombinedCsv(const std::string& text, const std::
       reject(error);
       continue;
     }
-    if (!base) base = t->base;
-    if (*base != t->base) {
-      reject("mixes a bare time of day with full dates; use one kind per file");
+    if (auto err = guard.Check(t->base)) {
+      reject(*err);
       continue;
     }
     Row r;
@@ -447,7 +446,7 @@ ReadResult<CombinedFlight> ParseCombinedCsv(const std::string& text, const std::
   if (result.value.data_rows == 0) throw InputError(path + ": no data rows");
   SpreadRowStamps(rows, row_lines, options.row_rate, path, result.rejected, &result.warnings);
 
-  const TimeBase b = base.value_or(TimeBase::kTimeOfDay);
+  const TimeBase b = guard.base.value_or(TimeBase::kTimeOfDay);
   CombinedFlight& f = result.value;
   f.tracks.master.camera = "master";
   f.tracks.remote.camera = "remote";

@@ -60,16 +60,7 @@ void SortAndDropDuplicates(std::vector<Row>& rows, std::vector<int>& lines, cons
   lines = std::move(sorted_lines);
 }
 
-struct TimeBaseGuard {
-  std::optional<TimeBase> base;
-  // Returns an error message when `b` differs from the first row's base.
-  std::optional<std::string> Check(TimeBase b) {
-    if (!base) base = b;
-    if (*base != b)
-      return std::string("mixes a bare time of day with full dates; use one kind per file");
-    return std::nullopt;
-  }
-};
+using cells::TimeBaseGuard;
 
 // The checks every row of a headed CSV gets before its own columns: enough
 // cells, a parseable UTC cell, the same time base as the first row. Rejects

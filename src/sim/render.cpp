@@ -209,22 +209,6 @@ Coverage Rasterize(const std::vector<Poly>& polys, const std::vector<Poly>& occl
   return c;
 }
 
-// Blends `colour` into the image with the coverage as alpha.
-void Blend(cv::Mat& img, const Coverage& c, const cv::Vec3b& colour) {
-  for (int r = 0; r < c.h; ++r) {
-    auto* px = img.ptr<cv::Vec3b>(c.y0 + r) + c.x0;
-    const float* a = c.cov.data() + static_cast<size_t>(r) * c.w;
-    for (int i = 0; i < c.w; ++i) {
-      const float alpha = std::min(a[i], 1.0f);
-      if (alpha <= 0.0f) continue;
-      for (int ch = 0; ch < 3; ++ch) {
-        const float v = px[i][ch] + alpha * (static_cast<float>(colour[ch]) - px[i][ch]);
-        px[i][ch] = static_cast<uchar>(std::lround(v));
-      }
-    }
-  }
-}
-
 // Blends a colour that runs from `top` at the coverage's first row to
 // `bottom` at its last.
 void BlendShaded(cv::Mat& img, const Coverage& c, const cv::Vec3b& top, const cv::Vec3b& bottom) {
@@ -244,6 +228,11 @@ void BlendShaded(cv::Mat& img, const Coverage& c, const cv::Vec3b& top, const cv
       }
     }
   }
+}
+
+// Blends `colour` into the image with the coverage as alpha.
+void Blend(cv::Mat& img, const Coverage& c, const cv::Vec3b& colour) {
+  BlendShaded(img, c, colour, colour);
 }
 
 std::vector<Eigen::Vector2d> Disc(const Eigen::Vector2d& c, double rx, double ry, int n) {

@@ -54,7 +54,7 @@ io::ReadResult<std::vector<FrameStamp>> ParseFrameStamps(const std::string& text
   const int c_whole = has_truth ? csv::Column(header, "whole_in_view") : -1;
   int needed = std::max(c_frame, c_utc);
   if (has_truth) needed = std::max({needed, c_vis, c_u, c_v, c_area, c_whole});
-  std::optional<TimeBase> base;
+  cells::TimeBaseGuard guard;
   int last_line = 0;
   for (size_t i = first + 1; i < lines.size(); ++i) {
     if (csv::IsBlankOrComment(lines[i])) continue;
@@ -78,9 +78,8 @@ io::ReadResult<std::vector<FrameStamp>> ParseFrameStamps(const std::string& text
       reject(error);
       continue;
     }
-    if (!base) base = t->base;
-    if (*base != t->base) {
-      reject("mixes a bare time of day with full dates; use one kind per file");
+    if (auto err = guard.Check(t->base)) {
+      reject(*err);
       continue;
     }
     FrameStamp s;
@@ -132,20 +131,21 @@ io::ReadResult<std::vector<FrameStamp>> ParseFrameStamps(const std::string& text
         throw InputError(fmt::format(
             "{}:{}: stamp {} is not after the previous frame's {} (line {}); stamps must be "
             "strictly increasing",
-            path, line_no, FormatUtc(s.utc, *base), FormatUtc(prev.utc, *base), last_line));
+            path, line_no, FormatUtc(s.utc, *guard.base), FormatUtc(prev.utc, *guard.base),
+            last_line));
       }
       if (s.utc - prev.utc > kMaxStampGap) {
         throw InputError(fmt::format(
             "{}:{}: stamp {} is {:.3f} s after the previous frame's {} (line {}); more than "
             "{:g} s between consecutive frames is not a recording (a clock jump?)",
-            path, line_no, FormatUtc(s.utc, *base), ToSeconds(s.utc - prev.utc),
-            FormatUtc(prev.utc, *base), last_line, ToSeconds(kMaxStampGap)));
+            path, line_no, FormatUtc(s.utc, *guard.base), ToSeconds(s.utc - prev.utc),
+            FormatUtc(prev.utc, *guard.base), last_line, ToSeconds(kMaxStampGap)));
       }
     }
     result.value.push_back(s);
     last_line = line_no;
   }
-  if (base_out) *base_out = base.value_or(TimeBase::kUnixEpoch);
+  if (base_out) *base_out = guard.base.value_or(TimeBase::kUnixEpoch);
   return result;
 }
 
