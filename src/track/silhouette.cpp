@@ -58,38 +58,75 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   const double noise = std::max(1.0, 1.4826 * *mid);  // MAD → σ; at least 1 grey level
   const double threshold = sigma * noise;
 
-  // Departure from the background; the silhouette's polarity is that of the
-  // larger total departure beyond the threshold (dark against sky, usually).
+  // Departure from the background, of either sign: a silhouette lit by a
+  // low sun is darker than the sky in parts and brighter in others (a fin
+  // catching the light above a body in shade).
   cv::Mat dep(r.size(), CV_32F);
-  double dark = 0, bright = 0;
   for (int y = 0; y < r.height; ++y) {
     const auto* row = roi.ptr<std::uint8_t>(y);
     auto* out = dep.ptr<float>(y);
-    for (int x = 0; x < r.width; ++x) {
-      const double d = row[x] - background(x, y);
-      out[x] = static_cast<float>(d);
-      if (d < -threshold) dark -= d;
-      if (d > threshold) bright += d;
-    }
+    for (int x = 0; x < r.width; ++x) out[x] = static_cast<float>(row[x] - background(x, y));
   }
-  const float sign = dark >= bright ? -1.0F : 1.0F;
-  cv::Mat mask = (dep * sign) > threshold;
-  // Isolated noise pixels beyond the threshold are not the aircraft: keep
-  // connected parts of at least kMinPart pixels.
+  cv::Mat mask = cv::abs(dep) > threshold;
+  // The parts of the silhouette. Isolated noise pixels are not the
+  // aircraft: parts of fewer than kMinPart pixels go. The parts that
+  // overlap the box the caller gave are the aircraft (something else in
+  // the window, a bird passing, is not); then any part of the other tone
+  // (brighter than the background where the aircraft's parts are darker,
+  // or the reverse) of at least kJoinAreaFraction of the aircraft's area
+  // within kJoinGapFraction of its size (its box's larger side) joins it:
+  // where the shading of a two-tone silhouette crosses the sky's level a
+  // band of it departs from nothing, and the fin lit by a low sun is a part
+  // apart from the body in shade below it. A part of the same tone nearby
+  // is another object (a bird overtaking the aircraft).
   constexpr int kMinPart = 3;
+  constexpr double kJoinAreaFraction = 0.05;
+  constexpr double kJoinGapFraction = 0.5;
   {
     cv::Mat labels, stats, centroids;
     const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
     std::vector<std::uint8_t> keep(static_cast<size_t>(n), 0);
-    // ... and only parts that overlap the box the caller gave: something
-    // else in the window (a bird passing) is not the aircraft.
     const cv::Rect inner(box.x - r.x, box.y - r.y, box.width, box.height);
+    auto part_of = [&](int i) {
+      return cv::Rect(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
+                      stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
+    };
+    auto area_of = [&](int i) { return stats.at<int>(i, cv::CC_STAT_AREA); };
+    // Each part's tone: the sign of its total departure.
+    std::vector<double> tone(static_cast<size_t>(n), 0.0);
+    for (int y = 0; y < r.height; ++y) {
+      const auto* l = labels.ptr<int>(y);
+      const auto* d = dep.ptr<float>(y);
+      for (int x = 0; x < r.width; ++x)
+        if (l[x] > 0) tone[static_cast<size_t>(l[x])] += d[x];
+    }
+    cv::Rect joined;
+    double joined_area = 0, joined_tone = 0;
     for (int i = 1; i < n; ++i) {
-      const cv::Rect part(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
-                          stats.at<int>(i, cv::CC_STAT_WIDTH),
-                          stats.at<int>(i, cv::CC_STAT_HEIGHT));
-      keep[static_cast<size_t>(i)] =
-          stats.at<int>(i, cv::CC_STAT_AREA) >= kMinPart && (part & inner).area() > 0;
+      if (area_of(i) < kMinPart || (part_of(i) & inner).area() == 0) continue;
+      keep[static_cast<size_t>(i)] = 1;
+      joined = joined.area() == 0 ? part_of(i) : (joined | part_of(i));
+      joined_area += area_of(i);
+      joined_tone += tone[static_cast<size_t>(i)];
+    }
+    // Beyond this many parts the window is clutter: the joining (quadratic
+    // in the parts) is skipped.
+    constexpr int kMaxJoinParts = 256;
+    for (bool grew = joined.area() > 0 && n <= kMaxJoinParts; grew;) {
+      grew = false;
+      const int gap = static_cast<int>(kJoinGapFraction * std::max(joined.width, joined.height));
+      const cv::Rect reach(joined.x - gap, joined.y - gap, joined.width + 2 * gap,
+                           joined.height + 2 * gap);
+      for (int i = 1; i < n; ++i) {
+        if (keep[static_cast<size_t>(i)] || area_of(i) < kMinPart ||
+            (tone[static_cast<size_t>(i)] > 0) == (joined_tone > 0) ||
+            area_of(i) < kJoinAreaFraction * joined_area || (part_of(i) & reach).area() == 0)
+          continue;
+        keep[static_cast<size_t>(i)] = 1;
+        joined |= part_of(i);
+        joined_area += area_of(i);
+        grew = true;
+      }
     }
     for (int y = 0; y < r.height; ++y) {
       const auto* l = labels.ptr<int>(y);
@@ -97,24 +134,35 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
       for (int x = 0; x < r.width; ++x) m[x] = keep[static_cast<size_t>(l[x])] ? 255 : 0;
     }
   }
-  int on_edge = 0;
+  // Silhouette pixels on the window's border ring, and those of them on a
+  // side that is the image's own edge (the window cannot grow there).
+  int on_edge = 0, on_image_edge = 0;
+  const bool image_left = r.x == 0, image_top = r.y == 0;
+  const bool image_right = r.x + r.width == plane.cols, image_bottom = r.y + r.height == plane.rows;
   for (int y = 0; y < r.height; ++y) {
     const auto* m = mask.ptr<std::uint8_t>(y);
-    if (y < kRing || y >= r.height - kRing) {
-      for (int x = 0; x < r.width; ++x) on_edge += m[x] != 0;
-    } else {
-      for (int x = 0; x < kRing; ++x) on_edge += m[x] != 0;
-      for (int x = r.width - kRing; x < r.width; ++x) on_edge += m[x] != 0;
+    const bool top = y < kRing, bottom = y >= r.height - kRing;
+    for (int x = 0; x < r.width; ++x) {
+      const bool left = x < kRing, right = x >= r.width - kRing;
+      if (!(top || bottom || left || right)) {
+        x = r.width - kRing - 1;  // skip to the right-hand ring
+        continue;
+      }
+      if (!m[x]) continue;
+      ++on_edge;
+      on_image_edge += (top && image_top) || (bottom && image_bottom) || (left && image_left) ||
+                       (right && image_right);
     }
   }
-  if (on_edge > 3) {  // the silhouette runs out of the window
-    clipped = true;
+  if (on_edge > 3) {               // the silhouette runs out of the window ...
+    clipped = on_image_edge <= 3;  // ... which may grow, unless it is cut by the image edge
     return std::nullopt;
   }
-  // The anti-aliased rim is below the threshold: include one pixel around.
-  cv::dilate(mask, mask, cv::Mat::ones(3, 3, CV_8U));
-
-  double sw = 0, swx = 0, swy = 0;
+  // The silhouette's interior contrast: 3/4 of the median departure of the
+  // pixels beyond the threshold (interior noise stays above it). Weights
+  // saturate there, so the centroid is that
+  // of the silhouette's area (rim pixels count by how much of them it
+  // covers), not pulled towards its most contrasted parts.
   std::vector<float> strong;
   int x0 = r.width, y0 = r.height, x1 = -1, y1 = -1;
   for (int y = 0; y < r.height; ++y) {
@@ -122,45 +170,64 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
     const auto* d = dep.ptr<float>(y);
     for (int x = 0; x < r.width; ++x) {
       if (!m[x]) continue;
-      const double w = std::max(0.0F, sign * d[x]);
+      strong.push_back(std::abs(d[x]));
+      x0 = std::min(x0, x);
+      y0 = std::min(y0, y);
+      x1 = std::max(x1, x);
+      y1 = std::max(y1, y);
+    }
+  }
+  if (strong.empty()) return std::nullopt;
+  auto median = strong.begin() + static_cast<std::ptrdiff_t>(strong.size() / 2);
+  std::nth_element(strong.begin(), median, strong.end());
+  const double contrast = std::max(0.75 * *median, threshold);
+  // The anti-aliased rim is below the threshold: include one pixel around.
+  cv::dilate(mask, mask, cv::Mat::ones(3, 3, CV_8U));
+  double sw = 0, swx = 0, swy = 0;
+  for (int y = 0; y < r.height; ++y) {
+    const auto* m = mask.ptr<std::uint8_t>(y);
+    const auto* d = dep.ptr<float>(y);
+    for (int x = 0; x < r.width; ++x) {
+      if (!m[x]) continue;
+      const double w = std::min(1.0, std::abs(d[x]) / contrast);
       sw += w;
       swx += w * x;
       swy += w * y;
-      if (sign * d[x] > threshold) {
-        strong.push_back(sign * d[x]);
-        x0 = std::min(x0, x);
-        y0 = std::min(y0, y);
-        x1 = std::max(x1, x);
-        y1 = std::max(y1, y);
-      }
     }
   }
-  if (strong.empty() || sw <= 0) return std::nullopt;
-  auto p95 = strong.begin() + static_cast<std::ptrdiff_t>(0.95 * (strong.size() - 1));
-  std::nth_element(strong.begin(), p95, strong.end());
+  if (sw <= 0) return std::nullopt;
   Silhouette s;
-  s.area_px = sw / std::max<double>(*p95, threshold);
+  s.area_px = sw;
   if (s.area_px < min_area_px) return std::nullopt;
   s.px = {r.x + swx / sw, r.y + swy / sw};
   s.bbox = {r.x + x0, r.y + y0, x1 - x0 + 1, y1 - y0 + 1};
   return s;
 }
 
+// The window stops growing at this many pixels (a 512 x 512 square, a
+// 747's silhouette near a 1080p camera with room around it): the cost of a
+// frame in clutter stays bounded.
+constexpr double kMaxWindowPx = 512.0 * 512.0;
+
 }  // namespace
 
 std::optional<Silhouette> MeasureSilhouette(const cv::Mat& plane, const io::PixelBox& box,
                                             int margin_px, double sigma, double min_area_px) {
-  // The difference blob's box can miss thin parts (a wing seen edge-on
-  // moving along its length leaves no difference): scale the margin with
-  // the blob, and grow the window twice if the silhouette still reaches its
-  // border. Beyond that it is clutter (a cloud edge, the ground).
+  // The box the caller gives may hold only a part of the aircraft: the
+  // difference of a resolved silhouette translating sideways is at its
+  // ends (a wing tip, the nose, the fin), and a wing seen edge-on moving
+  // along its length leaves none. The window grows (its margin doubling)
+  // until the silhouette that overlaps the box lies wholly inside it, up to
+  // the whole image; a silhouette that still runs out of it is clutter (a
+  // cloud edge, the ground) or the aircraft cut by the image edge.
   int margin = std::max(margin_px, std::max(box.width, box.height) / 4);
-  for (int attempt = 0; attempt < 3; ++attempt, margin *= 2) {
+  for (;; margin *= 2) {
     bool clipped = false;
     auto s = MeasureIn(plane, box, margin, sigma, min_area_px, clipped);
-    if (s || !clipped) return s;
+    const double window_px =
+        static_cast<double>(box.width + 2 * margin) * (box.height + 2 * margin);
+    if (s || !clipped || window_px >= kMaxWindowPx) return s;
   }
-  return std::nullopt;
 }
 
 }  // namespace deptrack::track

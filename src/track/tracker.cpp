@@ -293,8 +293,11 @@ struct Tracker::Impl {
         const int y1 = std::max(box.y + box.height, moved->y + moved->height);
         box = {x0, y0, x1 - x0, y1 - y0};
       }
-      if (const auto sil = MeasureSilhouetteIn(cur, box))
-        return CutByEdge(sil->bbox) ? coast() : SilhouetteObservation(cur, *sil);
+      if (const auto sil = MeasureSilhouetteIn(cur, box)) {
+        if (CutByEdge(sil->bbox)) return coast();
+        AdoptSilhouette(cur, sil->px);
+        return SilhouetteObservation(cur, *sil);
+      }
       if (std::max(blob.bbox.width, blob.bbox.height) > kPointLikePx) return coast();
     }
     if (CutByEdge(blob.bbox)) return coast();
@@ -302,6 +305,23 @@ struct Tracker::Impl {
     blob_noise.Add(t, blob.px, NoiseGapS());
     o.sigma_px = Reported(blob_noise);
     return o;
+  }
+
+  // The filter moved to a silhouette measured at frame `cur`: updated with
+  // it where it lies inside the gate; else (the first silhouette after
+  // difference-blob centroids, which sit on the aircraft's leading and
+  // trailing edges, tens of pixels from its centroid when it is resolved)
+  // the position is moved onto it, keeping the velocity. The silhouette
+  // holds the difference blob the track gated, so this is the same target.
+  void AdoptSilhouette(const Past& cur, const Eigen::Vector2d& px) {
+    const PixelKalman at = kf.Predicted(cur.utc, Q());
+    const double r = MeasuredR(sil_noise);
+    kf = at;
+    if (at.Mahalanobis2(px, r) <= opts.gate_chi2) {
+      kf.Update(px, r);
+    } else {
+      kf.SetPosition(px);
+    }
   }
 
   // The silhouette path of a running track: the last silhouette's box moved
