@@ -23,40 +23,122 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   const cv::Mat roi = plane(r);
   constexpr int kRing = 2;  // border ring width, pixels
 
-  // Background plane a + b x + c y from the border ring (coordinates local
-  // and scaled to the window for conditioning).
-  const double sx = 1.0 / r.width, sy = 1.0 / r.height;
-  // Visits the border ring only: whole rows at the top and bottom, kRing
-  // pixels at each end of the rows between.
-  auto for_border = [&](auto&& f) {
-    for (int y = 0; y < r.height; ++y) {
-      const auto* row = roi.ptr<std::uint8_t>(y);
-      if (y < kRing || y >= r.height - kRing) {
-        for (int x = 0; x < r.width; ++x) f(x, y, row[x]);
-      } else {
-        for (int x = 0; x < kRing; ++x) f(x, y, row[x]);
-        for (int x = r.width - kRing; x < r.width; ++x) f(x, y, row[x]);
-      }
+  // The background inside the window: the Coons patch of its border (each
+  // side's profile, the mean of the kProfile pixels across it, blended
+  // linearly between opposite sides, minus the bilinear blend of the
+  // corners). It is exact for a plane, and for a structure that runs
+  // straight across the window between its sides: a level horizon behind
+  // the aircraft, readout banding, a vertical edge.
+  constexpr int kProfile = 4;
+  const int w = r.width, h = r.height;
+  if (w < 2 * kProfile || h < 2 * kProfile) return std::nullopt;
+  std::vector<float> side_top(static_cast<size_t>(w), 0.0F), side_bottom(side_top);
+  std::vector<float> side_left(static_cast<size_t>(h), 0.0F), side_right(side_left);
+  for (int i = 0; i < kProfile; ++i) {
+    const auto* t = roi.ptr<std::uint8_t>(i);
+    const auto* b = roi.ptr<std::uint8_t>(h - 1 - i);
+    for (int x = 0; x < w; ++x) {
+      side_top[static_cast<size_t>(x)] += t[x];
+      side_bottom[static_cast<size_t>(x)] += b[x];
     }
+  }
+  for (int y = 0; y < h; ++y) {
+    const auto* row = roi.ptr<std::uint8_t>(y);
+    for (int i = 0; i < kProfile; ++i) {
+      side_left[static_cast<size_t>(y)] += row[i];
+      side_right[static_cast<size_t>(y)] += row[w - 1 - i];
+    }
+  }
+  for (auto* v : {&side_top, &side_bottom, &side_left, &side_right})
+    for (float& x : *v) x /= kProfile;
+  // The profiles' pixels' residuals from their means measure the noise
+  // (below); the patch is built from the profiles' running medians over
+  // kMedianHalf pixels each way, which keep a step (the horizon) but drop
+  // what crosses the border narrower than that (a bird, a noise spike)
+  // instead of drawing it across the window.
+  constexpr int kMedianHalf = 4;
+  auto running_median = [](const std::vector<float>& v) {
+    std::vector<float> out(v.size()), win;
+    const int n = static_cast<int>(v.size());
+    for (int i = 0; i < n; ++i) {
+      win.assign(v.begin() + std::max(0, i - kMedianHalf),
+                 v.begin() + std::min(n, i + kMedianHalf + 1));
+      auto m = win.begin() + static_cast<std::ptrdiff_t>(win.size() / 2);
+      std::nth_element(win.begin(), m, win.end());
+      out[static_cast<size_t>(i)] = *m;
+    }
+    return out;
   };
-  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d atb = Eigen::Vector3d::Zero();
-  for_border([&](int x, int y, std::uint8_t v) {
-    const Eigen::Vector3d phi(1.0, x * sx, y * sy);
-    ata += phi * phi.transpose();
-    atb += phi * v;
-  });
-  const Eigen::Vector3d c = ata.ldlt().solve(atb);
-  auto background = [&](int x, int y) { return c[0] + c[1] * x * sx + c[2] * y * sy; };
-  std::vector<double> border_residual;
-  border_residual.reserve(static_cast<size_t>(2 * kRing * (r.width + r.height)));
-  for_border([&](int x, int y, std::uint8_t v) {
-    border_residual.push_back(std::abs(v - background(x, y)));
-  });
-  auto mid = border_residual.begin() + static_cast<std::ptrdiff_t>(border_residual.size() / 2);
-  std::nth_element(border_residual.begin(), mid, border_residual.end());
-  const double noise = std::max(1.0, 1.4826 * *mid);  // MAD → σ; at least 1 grey level
+  const std::vector<float> mean_top = side_top, mean_bottom = side_bottom, mean_left = side_left,
+                           mean_right = side_right;
+  side_top = running_median(mean_top);
+  side_bottom = running_median(mean_bottom);
+  side_left = running_median(mean_left);
+  side_right = running_median(mean_right);
+  const double c00 = 0.5 * (side_top.front() + side_left.front());
+  const double c10 = 0.5 * (side_top.back() + side_right.front());
+  const double c01 = 0.5 * (side_bottom.front() + side_left.back());
+  const double c11 = 0.5 * (side_bottom.back() + side_right.back());
+  auto background = [&](int x, int y) {
+    const double u = static_cast<double>(x) / (w - 1), v = static_cast<double>(y) / (h - 1);
+    return (1 - u) * side_left[static_cast<size_t>(y)] + u * side_right[static_cast<size_t>(y)] +
+           (1 - v) * side_top[static_cast<size_t>(x)] + v * side_bottom[static_cast<size_t>(x)] -
+           ((1 - u) * (1 - v) * c00 + u * (1 - v) * c10 + (1 - u) * v * c01 + u * v * c11);
+  };
+  // The noise: the residual of the profiles' pixels from their own side's
+  // profile (MAD; a pixel's residual from the mean of kProfile independent
+  // pixels including it has sqrt(1 - 1/kProfile) of their σ).
+  std::vector<double> residual;
+  residual.reserve(static_cast<size_t>(2 * kProfile * (w + h)));
+  for (int i = 0; i < kProfile; ++i) {
+    const auto* t = roi.ptr<std::uint8_t>(i);
+    const auto* b = roi.ptr<std::uint8_t>(h - 1 - i);
+    for (int x = 0; x < w; ++x) {
+      residual.push_back(std::abs(t[x] - mean_top[static_cast<size_t>(x)]));
+      residual.push_back(std::abs(b[x] - mean_bottom[static_cast<size_t>(x)]));
+    }
+  }
+  for (int y = kProfile; y < h - kProfile; ++y) {
+    const auto* row = roi.ptr<std::uint8_t>(y);
+    for (int i = 0; i < kProfile; ++i) {
+      residual.push_back(std::abs(row[i] - mean_left[static_cast<size_t>(y)]));
+      residual.push_back(std::abs(row[w - 1 - i] - mean_right[static_cast<size_t>(y)]));
+    }
+  }
+  auto mid = residual.begin() + static_cast<std::ptrdiff_t>(residual.size() / 2);
+  std::nth_element(residual.begin(), mid, residual.end());
+  const double noise = std::max(1.0, 1.4826 * *mid / std::sqrt(1.0 - 1.0 / kProfile));
   const double threshold = sigma * noise;
+
+  // The patch takes for background whatever lies on the border, so an
+  // object that crosses the window (a part of a bigger silhouette) would
+  // vanish into it. A structure of the background either steps from one
+  // level to another along a side (a horizon) or ramps between them (a
+  // gradient); an object crossing a side departs from both of that side's
+  // end levels in one direction. More than a few such pixels: the
+  // silhouette runs out of the window.
+  // (On a side that is the image's own edge the window cannot grow: the
+  // aircraft is cut by the image edge.)
+  const bool image_left = r.x == 0, image_top = r.y == 0;
+  const bool image_right = r.x + r.width == plane.cols, image_bottom = r.y + r.height == plane.rows;
+  {
+    int foreign = 0, on_image_edge = 0;
+    const std::pair<const std::vector<float>*, bool> sides[] = {{&side_top, image_top},
+                                                                {&side_bottom, image_bottom},
+                                                                {&side_left, image_left},
+                                                                {&side_right, image_right}};
+    for (const auto& [v, at_image_edge] : sides) {
+      const auto ends = std::minmax(v->front(), v->back());
+      int n = 0;
+      for (const float x : *v) n += x < ends.first - threshold || x > ends.second + threshold;
+      foreign += n;
+      if (at_image_edge) on_image_edge += n;
+    }
+    if (foreign > 3) {
+      clipped = on_image_edge <= 3;
+      return std::nullopt;
+    }
+  }
 
   // Departure from the background, of either sign: a silhouette lit by a
   // low sun is darker than the sky in parts and brighter in others (a fin
@@ -137,8 +219,6 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   // Silhouette pixels on the window's border ring, and those of them on a
   // side that is the image's own edge (the window cannot grow there).
   int on_edge = 0, on_image_edge = 0;
-  const bool image_left = r.x == 0, image_top = r.y == 0;
-  const bool image_right = r.x + r.width == plane.cols, image_bottom = r.y + r.height == plane.rows;
   for (int y = 0; y < r.height; ++y) {
     const auto* m = mask.ptr<std::uint8_t>(y);
     const bool top = y < kRing, bottom = y >= r.height - kRing;
@@ -189,10 +269,10 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
     const auto* d = dep.ptr<float>(y);
     for (int x = 0; x < r.width; ++x) {
       if (!m[x]) continue;
-      const double w = std::min(1.0, std::abs(d[x]) / contrast);
-      sw += w;
-      swx += w * x;
-      swy += w * y;
+      const double weight = std::min(1.0, std::abs(d[x]) / contrast);
+      sw += weight;
+      swx += weight * x;
+      swy += weight * y;
     }
   }
   if (sw <= 0) return std::nullopt;
