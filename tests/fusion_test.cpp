@@ -4,6 +4,8 @@
 // problem; gating, resets, bad input, and the fused CSV.
 #include <gtest/gtest.h>
 
+#include <functional>
+
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <cmath>
@@ -89,6 +91,63 @@ const KokcRun& SharedRun() {
 double Nees(const FusedState& s, const Eigen::Vector3d& truth) {
   const Eigen::Vector3d e = s.p_enu_m - truth;
   return e.dot(s.p_cov_m2.ldlt().solve(e));
+}
+
+// The run's measurements with camera `cam`'s pixels before `until` replaced
+// by the projection of another point, `wrong(truth)`.
+std::vector<PixelMeasurement> WithWrongTarget(
+    const KokcRun& run, int cam, TimeNs until,
+    const std::function<Eigen::Vector3d(const Eigen::Vector3d&)>& wrong) {
+  std::vector<PixelMeasurement> m = run.Measurements();
+  for (auto& x : m) {
+    if (x.camera != cam || x.t >= until) continue;
+    const auto px = run.cams[static_cast<size_t>(cam)].Project(wrong(run.Truth(x.t)));
+    if (px) x.px = *px;
+  }
+  return m;
+}
+
+TEST(Fusion, APairOffTheEpipolarLineStartsNoTrack) {
+  // For its first 10 s the master camera follows something 8 m above the
+  // aircraft (a bird): paired with the remote camera's aircraft the two
+  // pixels are of no one point, so no track starts until the master finds
+  // the aircraft.
+  const KokcRun& run = SharedRun();
+  const TimeNs until = run.Measurements().front().t + FromSeconds(10.0);
+  const auto m = WithWrongTarget(run, 0, until, [](const Eigen::Vector3d& p) {
+    return Eigen::Vector3d(p + Eigen::Vector3d(0, 0, 8.0));
+  });
+  const FusionResult res = FuseOffline(run.ptrs(), run.names, m, FilterOptions{});
+  ASSERT_FALSE(res.filtered.empty());
+  EXPECT_GE(res.filtered.front().t, until);
+  for (const auto& s : res.smoothed) EXPECT_LT((s.p_enu_m - run.Truth(s.t)).norm(), 5.0);
+}
+
+TEST(Fusion, ACameraLockedOutRestartsOnATrackBothCamerasSupport) {
+  // For its first 10 s the master camera follows a point 10 % farther along
+  // the remote camera's line of sight (the remote camera cannot tell them
+  // apart), so the track starts 100-200 m off. When the master finds the
+  // aircraft, its measurements are gated while the remote camera's are
+  // still accepted: the filter restarts on the pair both cameras support.
+  const KokcRun& run = SharedRun();
+  const Eigen::Vector3d remote = run.cams[1].params().position_enu_m;
+  const TimeNs until = run.Measurements().front().t + FromSeconds(10.0);
+  const auto m = WithWrongTarget(run, 0, until, [&](const Eigen::Vector3d& p) {
+    return Eigen::Vector3d(remote + 1.1 * (p - remote));
+  });
+  // The remote camera's pixels are those of the wrong point too.
+  const FusionResult res = FuseOffline(run.ptrs(), run.names, m, FilterOptions{});
+  ASSERT_FALSE(res.filtered.empty());
+  EXPECT_GT((res.filtered.front().p_enu_m - run.Truth(res.filtered.front().t)).norm(), 50.0);
+  EXPECT_GE(res.stats.one_camera_restarts, 1);
+  // From 5 s after the master found the aircraft the smoothed track is on it.
+  int late = 0;
+  for (const auto& s : res.smoothed) {
+    if (s.t < until + FromSeconds(5.0)) continue;
+    ++late;
+    EXPECT_LT((s.p_enu_m - run.Truth(s.t)).norm(), 5.0);
+  }
+  EXPECT_GT(late, 100);
 }
 
 TEST(Fusion, SmoothedTrackIsFarBetterThanRawTriangulation) {

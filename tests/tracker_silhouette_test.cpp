@@ -443,5 +443,105 @@ TEST(SilhouettePath, SigmaPxIsWrittenAndReadInTheTrackCsv) {
   EXPECT_EQ(old.value.obs[0].sigma_px, 0.0);
 }
 
+// ---------------------------------------------------------------------------
+// MeasureSilhouette on its own: a frame composed from an exact coverage map
+// (an ellipse drawn at 16x and area-averaged down), so the truth is the
+// coverage-weighted centroid.
+
+struct Composed {
+  cv::Mat plane;
+  Eigen::Vector2d centroid_px{0, 0};
+  double area_px = 0;
+};
+
+// `background(x, y)` and `shade(x, y)` are grey levels; the ellipse covers
+// (centre, semi-axes) and is shaded by `shade` where it covers.
+Composed Compose(cv::Size size, const Eigen::Vector2d& centre, double a, double b,
+                 const std::function<double(int, int)>& background,
+                 const std::function<double(int, int)>& shade, double noise_sigma) {
+  constexpr int kSuper = 16;
+  cv::Mat big = cv::Mat::zeros(size.height * kSuper, size.width * kSuper, CV_8UC1);
+  cv::ellipse(big,
+              cv::Point(static_cast<int>(std::lround((centre.x() + 0.5) * kSuper - 0.5)),
+                        static_cast<int>(std::lround((centre.y() + 0.5) * kSuper - 0.5))),
+              cv::Size(static_cast<int>(std::lround(a * kSuper)),
+                       static_cast<int>(std::lround(b * kSuper))),
+              0.0, 0.0, 360.0, cv::Scalar(255), cv::FILLED);
+  cv::Mat coverage;
+  cv::resize(big, coverage, size, 0, 0, cv::INTER_AREA);
+  coverage.convertTo(coverage, CV_64F, 1.0 / 255.0);
+  cv::RNG rng(99);
+  Composed c;
+  c.plane.create(size, CV_8UC1);
+  double sw = 0, sx = 0, sy = 0;
+  for (int y = 0; y < size.height; ++y) {
+    for (int x = 0; x < size.width; ++x) {
+      const double w = coverage.at<double>(y, x);
+      const double v = (1 - w) * background(x, y) + w * shade(x, y) + rng.gaussian(noise_sigma);
+      c.plane.at<std::uint8_t>(y, x) = cv::saturate_cast<std::uint8_t>(v);
+      sw += w;
+      sx += w * x;
+      sy += w * y;
+    }
+  }
+  c.centroid_px = {sx / sw, sy / sw};
+  c.area_px = sw;
+  return c;
+}
+
+TEST(MeasureSilhouette, GrowsFromAWingTipsBoxToTheWholeSilhouette) {
+  // A 300 x 24 px silhouette; the box the caller gives is 10 px at its right
+  // end (where a sideways difference blob lies).
+  const Composed c = Compose(
+      {640, 480}, {320.3, 240.6}, 150.0, 12.0, [](int, int) { return 180.0; },
+      [](int, int) { return 80.0; }, 3.0);
+  const auto s = MeasureSilhouette(c.plane, {460, 234, 10, 12}, 8, 4.0, 6.0);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_LT((s->px - c.centroid_px).norm(), 0.2);
+  EXPECT_NEAR(s->area_px, c.area_px, 0.05 * c.area_px);
+  EXPECT_LE(s->bbox.x, 172);
+  EXPECT_GE(s->bbox.x + s->bbox.width, 468);
+}
+
+TEST(MeasureSilhouette, AcrossALevelHorizonAndInBothTones) {
+  // Sky (200) above row 240, ground (60) below; the silhouette (130) is
+  // darker than the sky and brighter than the ground, half on each.
+  const auto horizon = [](int, int y) { return y < 240 ? 200.0 : 60.0; };
+  const Composed c = Compose(
+      {640, 480}, {300.4, 239.7}, 60.0, 14.0, horizon, [](int, int) { return 130.0; }, 2.0);
+  // From the last silhouette's box, as a running track gives it. (From a
+  // box on a part of it, the border's profile shows it at a level between
+  // the sky's and the ground's, which is also what a ramp of the
+  // background looks like: that part is then taken for background.)
+  const auto s = MeasureSilhouette(c.plane, {240, 225, 122, 30}, 8, 4.0, 6.0);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_LT((s->px - c.centroid_px).norm(), 0.3);
+  EXPECT_NEAR(s->area_px, c.area_px, 0.08 * c.area_px);
+}
+
+TEST(MeasureSilhouette, JoinsTheTwoTonesOfALowSunSilhouette) {
+  // Shaded from 240 at its top to 90 at its bottom over a sky of 170: a
+  // band across its middle departs from the sky by less than the threshold.
+  // Measured from a box around its bright top only. (A box on a part of
+  // the bright top whose window's sides all cross the bright part shows the
+  // same border as a horizon with a bright ground below: that part is then
+  // taken for background and only the top's cap is found.)
+  const Eigen::Vector2d centre{320.2, 240.3};
+  const Composed c = Compose(
+      {640, 480}, centre, 30.0, 40.0, [](int, int) { return 170.0; },
+      [&](int, int y) { return 165.0 - 75.0 * (y - centre.y()) / 40.0; }, 2.0);
+  const auto s = MeasureSilhouette(c.plane, {294, 199, 52, 36}, 8, 4.0, 6.0);
+  ASSERT_TRUE(s.has_value());
+  EXPECT_GE(s->bbox.y + s->bbox.height, 275);  // reaches the dark bottom
+  EXPECT_LT((s->px - c.centroid_px).norm(), 1.5);
+}
+
+TEST(MeasureSilhouette, ASilhouetteCutByTheImageEdgeIsRefused) {
+  const Composed c = Compose(
+      {640, 480}, {5.0, 240.0}, 40.0, 10.0, [](int, int) { return 180.0; },
+      [](int, int) { return 80.0; }, 3.0);
+  EXPECT_FALSE(MeasureSilhouette(c.plane, {20, 235, 10, 10}, 8, 4.0, 6.0).has_value());
+}
+
 }  // namespace
 }  // namespace deptrack::track

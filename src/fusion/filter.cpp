@@ -123,7 +123,7 @@ void StereoFilter::EndTrack() {
   gated_streak_all_ = 0;
 }
 
-bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
+bool StereoFilter::TryInitialise(const PixelMeasurement& m, bool dry_run) {
   // The newest sample is m; every other camera's latest sample is no later.
   // Triangulate at that other sample's time t_o, m's camera interpolated to
   // t_o between its previous sample and m when they bracket t_o closely
@@ -163,6 +163,14 @@ bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
     const triangulate::Estimate e = triangulate::Triangulate(views, triangulate::Method::kOptimal);
     if (!e.ok() || !e.has_covariance || e.intersection_angle_deg < opts_.init_min_angle_deg)
       continue;
+    // Both pixels must be of one point: each within the gate's radius
+    // (doubled: the calibration's own error is not in σ) of its projection.
+    // A false detection paired with the aircraft is off the epipolar line.
+    const double bound = 2.0 * std::sqrt(opts_.gate_chi2);
+    if (e.residuals_px.size() != 2 || e.residuals_px[0].norm() > bound * other->sigma_px ||
+        e.residuals_px[1].norm() > bound * sigma)
+      continue;
+    if (dry_run) return true;
     // A new segment at t_o: position and its covariance from the
     // triangulation, velocity (and acceleration) from the broad prior.
     const TimeNs t0 = interpolated ? other->t : m.t;
@@ -292,13 +300,14 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
       TryInitialise(m);
       return Outcome::kReset;
     }
+    if (RestartOnBothCameras(m)) return Outcome::kReset;
     return Outcome::kGated;
   }
 
   ++stats_.accepted;
   gated_streak_[m.camera] = 0;
   gated_streak_all_ = 0;
-  buffer_.clear();
+  buffer();  // the latest accepted samples: a restart pairs with them
   x_ = x;
   p_ = p;
   if (new_step) {
@@ -326,7 +335,27 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
     AddName(cams, names_[m.camera]);
     s.cameras = std::move(cams);
   }
+  if (RestartOnBothCameras(m)) return Outcome::kReset;
   return Outcome::kAccepted;
+}
+
+// One camera's measurements keep being refused while another camera's are
+// accepted: the track follows that other camera alone (a wrong start, an
+// early bad triangulation). A track both cameras support is preferred: when
+// m and another camera's latest sample are of one point (a consistent fresh
+// triangulation), start again from them. Tried on each measurement of
+// either camera: frames are not synchronised, so only one of the two finds
+// its partner close enough in time.
+bool StereoFilter::RestartOnBothCameras(const PixelMeasurement& m) {
+  const bool locked_out = std::any_of(gated_streak_.begin(), gated_streak_.end(),
+                                      [&](int s) { return s >= opts_.max_consecutive_gated; });
+  const bool accepted =
+      std::any_of(gated_streak_.begin(), gated_streak_.end(), [](int s) { return s == 0; });
+  if (!locked_out || !accepted || !TryInitialise(m, /*dry_run=*/true)) return false;
+  EndTrack();
+  TryInitialise(m);
+  ++stats_.one_camera_restarts;
+  return true;
 }
 
 std::vector<FusedState> StereoFilter::Smoothed() const {

@@ -183,8 +183,12 @@ struct Pipeline::Impl {
           m.px = obs.px;
           m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
           m.frame = obs.frame;
+          const std::size_t before = filter->Filtered().size();
           const auto outcome = filter->Add(m);
-          if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised) {
+          // A new state: an accepted update, an initialisation, or a reset
+          // that started a new segment at once.
+          if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised ||
+              (outcome == fusion::Outcome::kReset && filter->Filtered().size() > before)) {
             pending = filter->Current();
             states.store(static_cast<std::int64_t>(filter->Filtered().size()));
           }

@@ -170,10 +170,10 @@ std::string FormatReplaySummary(const ReplayResult& r) {
   }
   const auto& f = p.fusion_stats;
   s += fmt::format(
-      "fusion: {} measurements, {} accepted, {} gated, {} resets, {} segments; {} filtered, {} "
-      "smoothed states; busy {:.2f} s{}\n",
-      f.measurements, f.accepted, f.gated, f.resets, f.segments, p.filtered.size(),
-      p.smoothed.size(), p.fusion_busy_s,
+      "fusion: {} measurements, {} accepted, {} gated, {} resets ({} to a track both cameras "
+      "support), {} segments; {} filtered, {} smoothed states; busy {:.2f} s{}\n",
+      f.measurements, f.accepted, f.gated, f.resets, f.one_camera_restarts, f.segments,
+      p.filtered.size(), p.smoothed.size(), p.fusion_busy_s,
       p.fusion_error.empty() ? "" : "; ERROR " + p.fusion_error);
   s += fmt::format("raw triangulation: {} rows, {} points, {} monocular, {} inconsistent\n",
                    r.raw.summary.rows, r.raw.summary.points, r.raw.summary.monocular,

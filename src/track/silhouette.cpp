@@ -11,14 +11,18 @@ namespace deptrack::track {
 
 namespace {
 
-// One attempt in the window box ± margin; `clipped` tells whether the
-// silhouette reached the window's border (a bigger window may hold it).
-std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& box, int margin_px,
-                                    double sigma, double min_area_px, bool& clipped) {
-  clipped = false;
-  cv::Rect r(box.x - margin_px, box.y - margin_px, box.width + 2 * margin_px,
-             box.height + 2 * margin_px);
-  r &= cv::Rect(0, 0, plane.cols, plane.rows);
+// Sides flagged with at least this many pixels of the silhouette (or of
+// something crossing the border) are where the window must grow.
+constexpr int kSideFlagPx = 2;
+
+// One attempt in the window `window` (clipped to the image) around `box`;
+// `grow` receives the sides (bits 0-3: top, bottom, left, right) across which the silhouette runs
+// out of the window (none when it fits, or when it is cut by the image's own edge).
+std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& box,
+                                    const cv::Rect& window, double sigma, double min_area_px,
+                                    unsigned& grow) {
+  grow = 0;
+  const cv::Rect r = window & cv::Rect(0, 0, plane.cols, plane.rows);
   if (r.width < 8 || r.height < 8) return std::nullopt;
   const cv::Mat roi = plane(r);
   constexpr int kRing = 2;  // border ring width, pixels
@@ -121,23 +125,30 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   // aircraft is cut by the image edge.)
   const bool image_left = r.x == 0, image_top = r.y == 0;
   const bool image_right = r.x + r.width == plane.cols, image_bottom = r.y + r.height == plane.rows;
+  // Counts per side of what runs out of the window -> the sides to grow
+  // (none if it runs out across the image's own edge).
+  auto flag = [&](const int(&n)[4]) {
+    const bool at_image_edge[4] = {image_top, image_bottom, image_left, image_right};
+    int total = 0, on_image_edge = 0;
+    unsigned sides = 0;
+    for (int i = 0; i < 4; ++i) {
+      total += n[i];
+      if (at_image_edge[i]) on_image_edge += n[i];
+      if (n[i] >= kSideFlagPx && !at_image_edge[i]) sides |= 1u << i;
+    }
+    if (total <= 3) return false;  // fits
+    grow = on_image_edge <= 3 ? (sides != 0 ? sides : 15u) : 0u;
+    return true;
+  };
   {
-    int foreign = 0, on_image_edge = 0;
-    const std::pair<const std::vector<float>*, bool> sides[] = {{&side_top, image_top},
-                                                                {&side_bottom, image_bottom},
-                                                                {&side_left, image_left},
-                                                                {&side_right, image_right}};
-    for (const auto& [v, at_image_edge] : sides) {
-      const auto ends = std::minmax(v->front(), v->back());
-      int n = 0;
-      for (const float x : *v) n += x < ends.first - threshold || x > ends.second + threshold;
-      foreign += n;
-      if (at_image_edge) on_image_edge += n;
+    int foreign[4] = {0, 0, 0, 0};
+    const std::vector<float>* sides[4] = {&side_top, &side_bottom, &side_left, &side_right};
+    for (int i = 0; i < 4; ++i) {
+      const auto ends = std::minmax(sides[i]->front(), sides[i]->back());
+      for (const float x : *sides[i])
+        foreign[i] += x < ends.first - threshold || x > ends.second + threshold;
     }
-    if (foreign > 3) {
-      clipped = on_image_edge <= 3;
-      return std::nullopt;
-    }
+    if (flag(foreign)) return std::nullopt;
   }
 
   // Departure from the background, of either sign: a silhouette lit by a
@@ -156,17 +167,34 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   // the window, a bird passing, is not); then any part of the other tone
   // (brighter than the background where the aircraft's parts are darker,
   // or the reverse) of at least kJoinAreaFraction of the aircraft's area
-  // within kJoinGapFraction of its size (its box's larger side) joins it:
+  // and kJoinMinPartPx pixels within kJoinGapFraction of its size (its box's larger side) joins it:
   // where the shading of a two-tone silhouette crosses the sky's level a
   // band of it departs from nothing, and the fin lit by a low sun is a part
   // apart from the body in shade below it. A part of the same tone nearby
   // is another object (a bird overtaking the aircraft).
   constexpr int kMinPart = 3;
   constexpr double kJoinAreaFraction = 0.05;
+  constexpr int kJoinMinPartPx = 12;  // and of at least this many pixels
   constexpr double kJoinGapFraction = 0.5;
+  cv::Mat bright(r.size(), CV_8UC1);  // the kept parts brighter than the background
   {
-    cv::Mat labels, stats, centroids;
-    const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+    // Dark and bright parts are labelled apart (where a silhouette darker
+    // than the sky above a horizon is brighter than the ground below it,
+    // its two tones touch), then numbered together: the bright ones after
+    // the dark ones.
+    cv::Mat labels, stats, centroids, bright_labels, bright_stats;
+    const int n_dark =
+        cv::connectedComponentsWithStats(dep < -threshold, labels, stats, centroids, 8, CV_32S);
+    const int n_bright = cv::connectedComponentsWithStats(dep > threshold, bright_labels,
+                                                          bright_stats, centroids, 8, CV_32S);
+    const int n = n_dark + n_bright - 1;
+    if (n_bright > 1) {
+      cv::vconcat(stats, bright_stats.rowRange(1, n_bright), stats);
+      labels.setTo(0, bright_labels > 0);  // (disjoint anyway)
+      cv::Mat shifted;
+      cv::add(bright_labels, cv::Scalar(n_dark - 1), shifted, bright_labels > 0, CV_32S);
+      labels += shifted;
+    }
     std::vector<std::uint8_t> keep(static_cast<size_t>(n), 0);
     const cv::Rect inner(box.x - r.x, box.y - r.y, box.width, box.height);
     auto part_of = [&](int i) {
@@ -182,14 +210,27 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
       for (int x = 0; x < r.width; ++x)
         if (l[x] > 0) tone[static_cast<size_t>(l[x])] += d[x];
     }
-    cv::Rect joined;
-    double joined_area = 0, joined_tone = 0;
+    // The aircraft's tone is that of the part overlapping the box with the
+    // largest total departure; the box's parts of that tone are the
+    // aircraft. (A compressed image rings around a small dark target in
+    // bright specks: those are not part of it.)
+    int main_part = 0;
     for (int i = 1; i < n; ++i) {
       if (area_of(i) < kMinPart || (part_of(i) & inner).area() == 0) continue;
+      if (main_part == 0 ||
+          std::abs(tone[static_cast<size_t>(i)]) > std::abs(tone[static_cast<size_t>(main_part)]))
+        main_part = i;
+    }
+    const double joined_tone = main_part > 0 ? tone[static_cast<size_t>(main_part)] : 0.0;
+    cv::Rect joined;
+    double joined_area = 0;
+    for (int i = 1; i < n; ++i) {
+      if (area_of(i) < kMinPart || (part_of(i) & inner).area() == 0 ||
+          (tone[static_cast<size_t>(i)] > 0) != (joined_tone > 0))
+        continue;
       keep[static_cast<size_t>(i)] = 1;
       joined = joined.area() == 0 ? part_of(i) : (joined | part_of(i));
       joined_area += area_of(i);
-      joined_tone += tone[static_cast<size_t>(i)];
     }
     // Beyond this many parts the window is clutter: the joining (quadratic
     // in the parts) is skipped.
@@ -200,7 +241,7 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
       const cv::Rect reach(joined.x - gap, joined.y - gap, joined.width + 2 * gap,
                            joined.height + 2 * gap);
       for (int i = 1; i < n; ++i) {
-        if (keep[static_cast<size_t>(i)] || area_of(i) < kMinPart ||
+        if (keep[static_cast<size_t>(i)] || area_of(i) < kJoinMinPartPx ||
             (tone[static_cast<size_t>(i)] > 0) == (joined_tone > 0) ||
             area_of(i) < kJoinAreaFraction * joined_area || (part_of(i) & reach).area() == 0)
           continue;
@@ -213,30 +254,34 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
     for (int y = 0; y < r.height; ++y) {
       const auto* l = labels.ptr<int>(y);
       auto* m = mask.ptr<std::uint8_t>(y);
-      for (int x = 0; x < r.width; ++x) m[x] = keep[static_cast<size_t>(l[x])] ? 255 : 0;
-    }
-  }
-  // Silhouette pixels on the window's border ring, and those of them on a
-  // side that is the image's own edge (the window cannot grow there).
-  int on_edge = 0, on_image_edge = 0;
-  for (int y = 0; y < r.height; ++y) {
-    const auto* m = mask.ptr<std::uint8_t>(y);
-    const bool top = y < kRing, bottom = y >= r.height - kRing;
-    for (int x = 0; x < r.width; ++x) {
-      const bool left = x < kRing, right = x >= r.width - kRing;
-      if (!(top || bottom || left || right)) {
-        x = r.width - kRing - 1;  // skip to the right-hand ring
-        continue;
+      auto* b = bright.ptr<std::uint8_t>(y);
+      for (int x = 0; x < r.width; ++x) {
+        const auto part = static_cast<size_t>(l[x]);
+        m[x] = keep[part] ? 255 : 0;
+        b[x] = keep[part] && tone[part] > 0 ? 255 : 0;
       }
-      if (!m[x]) continue;
-      ++on_edge;
-      on_image_edge += (top && image_top) || (bottom && image_bottom) || (left && image_left) ||
-                       (right && image_right);
     }
   }
-  if (on_edge > 3) {               // the silhouette runs out of the window ...
-    clipped = on_image_edge <= 3;  // ... which may grow, unless it is cut by the image edge
-    return std::nullopt;
+  // Silhouette pixels on the window's border ring, per side.
+  {
+    int on_edge[4] = {0, 0, 0, 0};
+    for (int y = 0; y < r.height; ++y) {
+      const auto* m = mask.ptr<std::uint8_t>(y);
+      const bool top = y < kRing, bottom = y >= r.height - kRing;
+      for (int x = 0; x < r.width; ++x) {
+        const bool left = x < kRing, right = x >= r.width - kRing;
+        if (!(top || bottom || left || right)) {
+          x = r.width - kRing - 1;  // skip to the right-hand ring
+          continue;
+        }
+        if (!m[x]) continue;
+        on_edge[0] += top;
+        on_edge[1] += bottom;
+        on_edge[2] += left;
+        on_edge[3] += right;
+      }
+    }
+    if (flag(on_edge)) return std::nullopt;
   }
   // The silhouette's interior contrast: 3/4 of the median departure of the
   // pixels beyond the threshold (interior noise stays above it). Weights
@@ -261,15 +306,21 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   auto median = strong.begin() + static_cast<std::ptrdiff_t>(strong.size() / 2);
   std::nth_element(strong.begin(), median, strong.end());
   const double contrast = std::max(0.75 * *median, threshold);
-  // The anti-aliased rim is below the threshold: include one pixel around.
-  cv::dilate(mask, mask, cv::Mat::ones(3, 3, CV_8U));
+  // The anti-aliased rim is below the threshold: one pixel around each
+  // part counts too, by its departure in the part's own direction (noise
+  // of either sign would otherwise add to the area).
+  cv::Mat dark = mask & ~bright;
+  cv::dilate(dark, dark, cv::Mat::ones(3, 3, CV_8U));
+  cv::dilate(bright, bright, cv::Mat::ones(3, 3, CV_8U));
   double sw = 0, swx = 0, swy = 0;
   for (int y = 0; y < r.height; ++y) {
-    const auto* m = mask.ptr<std::uint8_t>(y);
+    const auto* dk = dark.ptr<std::uint8_t>(y);
+    const auto* br = bright.ptr<std::uint8_t>(y);
     const auto* d = dep.ptr<float>(y);
     for (int x = 0; x < r.width; ++x) {
-      if (!m[x]) continue;
-      const double weight = std::min(1.0, std::abs(d[x]) / contrast);
+      const double along = std::max(dk[x] ? -d[x] : 0.0F, br[x] ? d[x] : 0.0F);
+      if (along <= 0) continue;
+      const double weight = std::min(1.0, along / contrast);
       sw += weight;
       swx += weight * x;
       swy += weight * y;
@@ -284,10 +335,10 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
   return s;
 }
 
-// The window stops growing at this many pixels (a 512 x 512 square, a
+// The window stops growing at this many pixels (a 1024 x 512 window, a
 // 747's silhouette near a 1080p camera with room around it): the cost of a
 // frame in clutter stays bounded.
-constexpr double kMaxWindowPx = 512.0 * 512.0;
+constexpr double kMaxWindowPx = 1024.0 * 512.0;
 
 }  // namespace
 
@@ -296,17 +347,21 @@ std::optional<Silhouette> MeasureSilhouette(const cv::Mat& plane, const io::Pixe
   // The box the caller gives may hold only a part of the aircraft: the
   // difference of a resolved silhouette translating sideways is at its
   // ends (a wing tip, the nose, the fin), and a wing seen edge-on moving
-  // along its length leaves none. The window grows (its margin doubling)
-  // until the silhouette that overlaps the box lies wholly inside it, up to
-  // the whole image; a silhouette that still runs out of it is clutter (a
-  // cloud edge, the ground) or the aircraft cut by the image edge.
-  int margin = std::max(margin_px, std::max(box.width, box.height) / 4);
-  for (;; margin *= 2) {
-    bool clipped = false;
-    auto s = MeasureIn(plane, box, margin, sigma, min_area_px, clipped);
-    const double window_px =
-        static_cast<double>(box.width + 2 * margin) * (box.height + 2 * margin);
-    if (s || !clipped || window_px >= kMaxWindowPx) return s;
+  // along its length leaves none. The window grows, its margin doubling on
+  // each side the silhouette runs out across, until the silhouette that
+  // overlaps the box lies wholly inside it; a silhouette that still runs
+  // out of it at kMaxWindowPx is clutter (a cloud edge, the ground), one
+  // that runs out across the image's edge is cut by it.
+  const int start = std::max(margin_px, std::max(box.width, box.height) / 4);
+  int m[4] = {start, start, start, start};  // top, bottom, left, right
+  for (;;) {
+    const cv::Rect window(box.x - m[2], box.y - m[0], box.width + m[2] + m[3],
+                          box.height + m[0] + m[1]);
+    unsigned grow = 0;
+    auto s = MeasureIn(plane, box, window, sigma, min_area_px, grow);
+    if (s || grow == 0 || window.area() >= kMaxWindowPx) return s;
+    for (int i = 0; i < 4; ++i)
+      if (grow & (1u << i)) m[i] *= 2;
   }
 }
 

@@ -22,6 +22,13 @@
 //    max_consecutive_gated × (number of cameras) measurements, or when the
 //    last accepted update is more than max_coast_s old, the track is ended
 //    and a new segment is initialised from the following measurements.
+//    Also when one camera has had max_consecutive_gated consecutive
+//    measurements gated while another camera's are being accepted, and its
+//    newest measurement and the other camera's latest triangulate to one
+//    point: a track both cameras support is preferred to one that follows
+//    one camera alone. Initialisations need the two pixels to be of one
+//    point (each within 2 sqrt(gate_chi2) σ of the triangulated point's
+//    projection).
 //  - Offline Rauch-Tung-Striebel smoothing of each segment.
 //
 // StereoFilter is thread-compatible (one thread at a time); the cameras are
@@ -124,6 +131,9 @@ struct FilterStats {
   std::int64_t resets = 0;            // tracks ended by a reset
   std::int64_t segments = 0;          // (re)initialisations
   std::int64_t initialised_with = 0;  // measurements consumed by initialisations
+  // Resets because one camera kept being gated while another's measurements
+  // were accepted, and a fresh triangulation of both was consistent.
+  std::int64_t one_camera_restarts = 0;
 };
 
 // --- Pure Kalman building blocks (used by the filter, tested alone) ---------
@@ -187,7 +197,12 @@ class StereoFilter {
   const FilterOptions& options() const { return opts_; }
 
  private:
-  bool TryInitialise(const PixelMeasurement& m);
+  // Starts a segment from m and another camera's latest sample when they
+  // triangulate to one point; with dry_run only tells whether they do.
+  bool TryInitialise(const PixelMeasurement& m, bool dry_run = false);
+  // See the resets above: a new segment from m and another camera's latest
+  // sample when one camera is locked out and they pair consistently.
+  bool RestartOnBothCameras(const PixelMeasurement& m);
   void EndTrack();
   FusedState MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t) const;
   // opts_.systematic's covariance at a state (zero without a model).
