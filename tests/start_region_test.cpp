@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "deptrack/fusion/output.hpp"
 #include "deptrack/plan/plan.hpp"
 #include "deptrack/site/site.hpp"
@@ -40,6 +42,34 @@ TEST(StartRegion, CoversWhereTheDepartureAppearsAndNothingWhenLookingAway) {
   const auto unchanged = track::WithRunwayStartRegion({}, away, image, runway, &applied);
   EXPECT_FALSE(applied);
   EXPECT_EQ(unchanged.start_region, track::TrackerOptions{}.start_region);
+}
+
+TEST(StartRegion, HoldsADepartureThatTurnsPastTheDer) {
+  // A camera near the DER aimed 35° left of the runway, where a departure
+  // turning 40° left climbs away: the straight centreline is out of its
+  // view, the turned path is in it.
+  const auto site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  const auto runway = site.Runway();
+  auto p = plan::MakeNominalCamera(site, "master").params();
+  p.position_enu_m = runway.EnuFromRunway({-200.0, 300.0, 3.0});
+  const Eigen::Vector3d turned = runway.EnuFromRunway(
+      {2000.0 * std::cos(40.0 * M_PI / 180.0), -2000.0 * std::sin(40.0 * M_PI / 180.0), 150.0});
+  const Eigen::Vector3d d = turned - p.position_enu_m;
+  p.attitude.yaw_deg = std::atan2(d.x(), d.y()) * 180.0 / M_PI;
+  p.attitude.pitch_deg = std::atan2(d.z(), d.head<2>().norm()) * 180.0 / M_PI;
+  p.attitude.roll_deg = 0;
+  p.focal_px = 1500;
+  p.principal_point_px = {320, 240};
+  const camera::Pinhole cam(p);
+  const camera::ImageSize image{640, 480};
+  const auto px = cam.Project(turned);
+  ASSERT_TRUE(px && image.Contains(*px));
+  const auto box = track::RunwayCorridorBox(cam, image, runway);
+  ASSERT_TRUE(box.has_value());
+  EXPECT_GE(px->x(), box->x);
+  EXPECT_LT(px->x(), box->x + box->width);
+  EXPECT_GE(px->y(), box->y);
+  EXPECT_LT(px->y(), box->y + box->height);
 }
 
 fusion::FusedState State(double t_s, const char* cameras, int segment = 0) {
