@@ -120,6 +120,7 @@ struct Tracker::Impl {
 
   // Background model (TrackerOptions::background), at 1/scale resolution.
   cv::Mat bg_small, bg_model, bg_diff, bg_abs, bg_fg, bg_update, bg_labels, bg_stats, bg_cents;
+  cv::Mat fg_labels, fg_stats, fg_cents;  // WithForeground's scratch
   int bg_frames = 0;
   std::int64_t bg_updates = 0;
   std::vector<Blob> sil_candidates;
@@ -223,9 +224,43 @@ struct Tracker::Impl {
                         last_silhouette.height};
   }
 
-  std::optional<Silhouette> MeasureSilhouetteIn(const Past& cur, const io::PixelBox& box) const {
-    return MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px, opts.silhouette_sigma,
-                             opts.silhouette_min_area_px);
+  std::optional<Silhouette> MeasureSilhouetteIn(const Past& cur, const io::PixelBox& box) {
+    return MeasureSilhouette(cur.plane, WithForeground(box), opts.silhouette_margin_px,
+                             opts.silhouette_sigma, opts.silhouette_min_area_px);
+  }
+
+  // `box` grown to the background model's foreground parts that overlap it.
+  // The silhouette's window then holds all of what is not the static scene
+  // there: from a box on a part of a large two-tone aircraft (its bright
+  // fin), a window whose sides all lie inside the aircraft would show the
+  // same border as a horizon, and only that part would be found.
+  io::PixelBox WithForeground(const io::PixelBox& box) {
+    if (!BackgroundReady() || bg_fg.empty() || box.empty()) return box;
+    const int s = BackgroundScale();
+    const cv::Rect small_rect(0, 0, bg_fg.cols, bg_fg.rows);
+    const cv::Rect inner =
+        cv::Rect(box.x / s, box.y / s, box.width / s + 2, box.height / s + 2) & small_rect;
+    if (inner.empty()) return box;
+    // Looked for within the largest window the silhouette may use.
+    constexpr int kReachSmallPx = 128;
+    const cv::Rect reach =
+        cv::Rect(inner.x - kReachSmallPx / s * 2, inner.y - kReachSmallPx / s,
+                 inner.width + kReachSmallPx / s * 4, inner.height + kReachSmallPx / s * 2) &
+        small_rect;
+    const int n =
+        cv::connectedComponentsWithStats(bg_fg(reach), fg_labels, fg_stats, fg_cents, 8, CV_32S);
+    cv::Rect grown(box.x, box.y, box.width, box.height);
+    const cv::Rect inner_local(inner.x - reach.x, inner.y - reach.y, inner.width, inner.height);
+    for (int l = 1; l < n; ++l) {
+      const cv::Rect part(
+          fg_stats.at<int>(l, cv::CC_STAT_LEFT), fg_stats.at<int>(l, cv::CC_STAT_TOP),
+          fg_stats.at<int>(l, cv::CC_STAT_WIDTH), fg_stats.at<int>(l, cv::CC_STAT_HEIGHT));
+      if ((part & inner_local).empty()) continue;
+      grown |=
+          cv::Rect((reach.x + part.x) * s, (reach.y + part.y) * s, part.width * s, part.height * s);
+    }
+    grown &= cv::Rect(0, 0, image.width, image.height);
+    return {grown.x, grown.y, grown.width, grown.height};
   }
 
   // The detection observation of a silhouette measured in frame `cur`; one
