@@ -4,11 +4,10 @@
 // problem; gating, resets, bad input, and the fused CSV.
 #include <gtest/gtest.h>
 
-#include <functional>
-
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <cmath>
+#include <functional>
 #include <numbers>
 #include <random>
 #include <set>
