@@ -109,10 +109,11 @@ std::vector<PixelMeasurement> WithWrongTarget(
 TEST(Fusion, APairOffTheEpipolarLineStartsNoTrack) {
   // For its first 10 s the master camera follows something 8 m above the
   // aircraft (a bird): paired with the remote camera's aircraft the two
-  // pixels are of no one point, so no track starts until the master finds
-  // the aircraft.
+  // pixels are of no one point (the triangulation finds them inconsistent),
+  // so no track starts until the master finds the aircraft.
   const KokcRun& run = SharedRun();
-  const TimeNs until = run.Measurements().front().t + FromSeconds(10.0);
+  const TimeNs until =
+      std::max(run.tracks[0].obs.front().t, run.tracks[1].obs.front().t) + FromSeconds(10.0);
   const auto m = WithWrongTarget(run, 0, until, [](const Eigen::Vector3d& p) {
     return Eigen::Vector3d(p + Eigen::Vector3d(0, 0, 8.0));
   });

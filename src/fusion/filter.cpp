@@ -161,14 +161,9 @@ bool StereoFilter::TryInitialise(const PixelMeasurement& m, bool dry_run) {
         {cameras_[c], other->px, other->sigma_px, names_[c]},
         {cameras_[m.camera], px, sigma, names_[m.camera]}};
     const triangulate::Estimate e = triangulate::Triangulate(views, triangulate::Method::kOptimal);
+    // (Not ok includes two pixels of no one point, kInconsistent: a false
+    // detection paired with the aircraft is off the epipolar line.)
     if (!e.ok() || !e.has_covariance || e.intersection_angle_deg < opts_.init_min_angle_deg)
-      continue;
-    // Both pixels must be of one point: each within the gate's radius
-    // (doubled: the calibration's own error is not in σ) of its projection.
-    // A false detection paired with the aircraft is off the epipolar line.
-    const double bound = 2.0 * std::sqrt(opts_.gate_chi2);
-    if (e.residuals_px.size() != 2 || e.residuals_px[0].norm() > bound * other->sigma_px ||
-        e.residuals_px[1].norm() > bound * sigma)
       continue;
     if (dry_run) return true;
     // A new segment at t_o: position and its covariance from the

@@ -27,8 +27,8 @@
 //    newest measurement and the other camera's latest triangulate to one
 //    point: a track both cameras support is preferred to one that follows
 //    one camera alone. Initialisations need the two pixels to be of one
-//    point (each within 2 sqrt(gate_chi2) σ of the triangulated point's
-//    projection).
+//    point (the triangulation's normalised residual within its
+//    max_normalised_residual, 4).
 //  - Offline Rauch-Tung-Striebel smoothing of each segment.
 //
 // StereoFilter is thread-compatible (one thread at a time); the cameras are
