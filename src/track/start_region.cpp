@@ -28,7 +28,6 @@ std::optional<io::PixelBox> RunwayCorridorBox(const camera::Camera& camera, came
     // The runway surface falls linearly from the start to the DER.
     const double surface = runway.start_height_m() * std::max(0.0, 1.0 - from_start / length);
     const double top = options.base_height_m + options.max_gradient * from_start;
-    // Fine in height: near the cameras a few metres span many rows.
     // Fine in height near the runway (near the cameras a few metres span
     // many rows), at most 16 levels higher up.
     const int levels = std::clamp(static_cast<int>(std::ceil(top / 2.0)), 2, 16);

@@ -241,7 +241,8 @@ struct Tracker::Impl {
     const cv::Rect inner =
         cv::Rect(box.x / s, box.y / s, box.width / s + 2, box.height / s + 2) & small_rect;
     if (inner.empty()) return box;
-    // Looked for within the largest window the silhouette may use.
+    // Parts are looked for up to 256 px to either side of the box and
+    // 128 px above and below it (full-image pixels).
     constexpr int kReachSmallPx = 128;
     const cv::Rect reach =
         cv::Rect(inner.x - kReachSmallPx / s * 2, inner.y - kReachSmallPx / s,
