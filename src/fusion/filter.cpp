@@ -123,7 +123,7 @@ void StereoFilter::EndTrack() {
   gated_streak_all_ = 0;
 }
 
-bool StereoFilter::TryInitialise(const PixelMeasurement& m, bool dry_run) {
+bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
   // The newest sample is m; every other camera's latest sample is no later.
   // Triangulate at that other sample's time t_o, m's camera interpolated to
   // t_o between its previous sample and m when they bracket t_o closely
@@ -165,7 +165,6 @@ bool StereoFilter::TryInitialise(const PixelMeasurement& m, bool dry_run) {
     // detection paired with the aircraft is off the epipolar line.)
     if (!e.ok() || !e.has_covariance || e.intersection_angle_deg < opts_.init_min_angle_deg)
       continue;
-    if (dry_run) return true;
     // A new segment at t_o: position and its covariance from the
     // triangulation, velocity (and acceleration) from the broad prior.
     const TimeNs t0 = interpolated ? other->t : m.t;
@@ -346,9 +345,10 @@ bool StereoFilter::RestartOnBothCameras(const PixelMeasurement& m) {
                                       [&](int s) { return s >= opts_.max_consecutive_gated; });
   const bool accepted =
       std::any_of(gated_streak_.begin(), gated_streak_.end(), [](int s) { return s == 0; });
-  if (!locked_out || !accepted || !TryInitialise(m, /*dry_run=*/true)) return false;
-  EndTrack();
-  TryInitialise(m);
+  // A successful start ends the old segment (it counts as a reset); a
+  // failed one leaves the track as it was.
+  if (!locked_out || !accepted || !TryInitialise(m)) return false;
+  ++stats_.resets;
   ++stats_.one_camera_restarts;
   return true;
 }

@@ -160,7 +160,7 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
     auto* out = dep.ptr<float>(y);
     for (int x = 0; x < r.width; ++x) out[x] = static_cast<float>(row[x] - background(x, y));
   }
-  cv::Mat mask = cv::abs(dep) > threshold;
+  cv::Mat mask(r.size(), CV_8UC1);  // the kept parts (set below)
   // The parts of the silhouette. Isolated noise pixels are not the
   // aircraft: parts of fewer than kMinPart pixels go. The parts that
   // overlap the box the caller gave are the aircraft (something else in
@@ -190,7 +190,6 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
     const int n = n_dark + n_bright - 1;
     if (n_bright > 1) {
       cv::vconcat(stats, bright_stats.rowRange(1, n_bright), stats);
-      labels.setTo(0, bright_labels > 0);  // (disjoint anyway)
       cv::Mat shifted;
       cv::add(bright_labels, cv::Scalar(n_dark - 1), shifted, bright_labels > 0, CV_32S);
       labels += shifted;

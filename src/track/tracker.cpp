@@ -315,7 +315,11 @@ struct Tracker::Impl {
   // (the fin, a wing tip). No unbiased centroid (a resolved aircraft
   // without a clean silhouette, or one cut by the image edge): that frame
   // coasts instead.
-  io::Observation2d Detection(const Past& cur, TimeNs t, const Blob& blob) {
+  // `before` is the filter before this blob's update, when the caller has
+  // one: a silhouette then replaces the blob as the frame's measurement
+  // instead of being added to it.
+  io::Observation2d Detection(const Past& cur, TimeNs t, const Blob& blob,
+                              const PixelKalman* before = nullptr) {
     auto coast = [&] {
       ++stats.coasted;
       --stats.detections;
@@ -331,6 +335,7 @@ struct Tracker::Impl {
       }
       if (const auto sil = MeasureSilhouetteIn(cur, box)) {
         if (CutByEdge(sil->bbox)) return coast();
+        if (before != nullptr) kf = *before;
         AdoptSilhouette(cur, sil->px);
         return SilhouetteObservation(cur, *sil);
       }
@@ -477,7 +482,9 @@ struct Tracker::Impl {
                              (region.y + bg_stats.at<int>(l, cv::CC_STAT_TOP)) * s,
                              bg_stats.at<int>(l, cv::CC_STAT_WIDTH) * s,
                              bg_stats.at<int>(l, cv::CC_STAT_HEIGHT) * s};
-      const auto sil = MeasureSilhouetteIn(cur, box);
+      // The box is a foreground part already: no growing by WithForeground.
+      const auto sil = MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px,
+                                         opts.silhouette_sigma, opts.silhouette_min_area_px);
       // The silhouette must hold the foreground part (to a model pixel):
       // a part of the silhouette measured in a window that cuts it is not.
       const cv::Rect part(box.x + s, box.y + s, std::max(1, box.width - 2 * s),
@@ -668,7 +675,7 @@ struct Tracker::Impl {
                            : area_smoothed_px + kAreaSmoothing * (blob.area_px - area_smoothed_px);
     misses = coast_run = 0;
     ++stats.detections;
-    const io::Observation2d obs = Detection(cur, t, blob);
+    const io::Observation2d obs = Detection(cur, t, blob, &pred);
     small_run = blob.area_px < opts.end_area_px ? small_run + 1 : 0;
     if (small_run >= opts.end_frames) {
       Drop();  // the aircraft faded below what the difference can follow

@@ -198,8 +198,8 @@ class StereoFilter {
 
  private:
   // Starts a segment from m and another camera's latest sample when they
-  // triangulate to one point; with dry_run only tells whether they do.
-  bool TryInitialise(const PixelMeasurement& m, bool dry_run = false);
+  // triangulate to one point.
+  bool TryInitialise(const PixelMeasurement& m);
   // See the resets above: a new segment from m and another camera's latest
   // sample when one camera is locked out and they pair consistently.
   bool RestartOnBothCameras(const PixelMeasurement& m);
