@@ -14,6 +14,7 @@
 #include <random>
 
 #include "deptrack/camera/camera.hpp"
+#include "deptrack/core/error.hpp"
 #include "deptrack/io/tracks.hpp"
 #include "deptrack/sim/aircraft.hpp"
 #include "deptrack/sim/render.hpp"
@@ -458,7 +459,8 @@ struct Composed {
 // (centre, semi-axes) and is shaded by `shade` where it covers.
 Composed Compose(cv::Size size, const Eigen::Vector2d& centre, double a, double b,
                  const std::function<double(int, int)>& background,
-                 const std::function<double(int, int)>& shade, double noise_sigma) {
+                 const std::function<double(int, int)>& shade, double noise_sigma,
+                 std::uint64_t noise_seed = 99) {
   constexpr int kSuper = 16;
   cv::Mat big = cv::Mat::zeros(size.height * kSuper, size.width * kSuper, CV_8UC1);
   cv::ellipse(big,
@@ -470,7 +472,7 @@ Composed Compose(cv::Size size, const Eigen::Vector2d& centre, double a, double 
   cv::Mat coverage;
   cv::resize(big, coverage, size, 0, 0, cv::INTER_AREA);
   coverage.convertTo(coverage, CV_64F, 1.0 / 255.0);
-  cv::RNG rng(99);
+  cv::RNG rng(noise_seed);
   Composed c;
   c.plane.create(size, CV_8UC1);
   double sw = 0, sx = 0, sy = 0;
@@ -479,12 +481,13 @@ Composed Compose(cv::Size size, const Eigen::Vector2d& centre, double a, double 
       const double w = coverage.at<double>(y, x);
       const double v = (1 - w) * background(x, y) + w * shade(x, y) + rng.gaussian(noise_sigma);
       c.plane.at<std::uint8_t>(y, x) = cv::saturate_cast<std::uint8_t>(v);
+      if (w <= 0) continue;
       sw += w;
       sx += w * x;
       sy += w * y;
     }
   }
-  c.centroid_px = {sx / sw, sy / sw};
+  if (sw > 0) c.centroid_px = {sx / sw, sy / sw};
   c.area_px = sw;
   return c;
 }
@@ -541,6 +544,44 @@ TEST(MeasureSilhouette, ASilhouetteCutByTheImageEdgeIsRefused) {
       {640, 480}, {5.0, 240.0}, 40.0, 10.0, [](int, int) { return 180.0; },
       [](int, int) { return 80.0; }, 3.0);
   EXPECT_FALSE(MeasureSilhouette(c.plane, {20, 235, 10, 10}, 8, 4.0, 6.0).has_value());
+}
+
+// Blotchy grass below a level horizon at row 240, a plain sky above.
+double SkyOverGrass(int x, int y) {
+  if (y < 240) return 190.0;
+  return 100.0 + 22.0 * std::sin(x / 7.3) * std::cos(y / 5.1) +
+         14.0 * std::sin((x + 2.0 * y) / 11.0);
+}
+
+TEST(MeasureSilhouette, AgainstAReferenceOnTexturedGroundAcrossTheHorizon) {
+  // A dark 737-like silhouette sitting on the horizon, its lower half in
+  // front of the grass. The window's border alone cannot tell the grass
+  // inside the window from the aircraft; the scene without the aircraft
+  // (another frame's noise) can.
+  const Composed c = Compose(
+      {640, 480}, {300.4, 243.7}, 70.0, 12.0, SkyOverGrass, [](int, int) { return 55.0; }, 2.0);
+  const Composed scene = Compose(
+      {640, 480}, {-1000.0, -1000.0}, 1.0, 1.0, SkyOverGrass, [](int, int) { return 55.0; }, 2.0,
+      7);
+  const io::PixelBox box{228, 230, 146, 28};
+  const auto with = MeasureSilhouette(c.plane, box, 8, 4.0, 6.0, scene.plane);
+  ASSERT_TRUE(with.has_value());
+  EXPECT_LT((with->px - c.centroid_px).norm(), 0.3);
+  // Where the grass is as dark as the aircraft, it does not show.
+  EXPECT_NEAR(with->area_px, c.area_px, 0.15 * c.area_px);
+  // The border alone: no silhouette, or one off by more than a pixel.
+  const auto without = MeasureSilhouette(c.plane, box, 8, 4.0, 6.0);
+  if (without) {
+    EXPECT_GT((without->px - c.centroid_px).norm(), 1.0);
+  }
+}
+
+TEST(MeasureSilhouette, AReferenceOfAnotherSizeIsAnInputError) {
+  const Composed c = Compose(
+      {640, 480}, {320.0, 240.0}, 20.0, 5.0, [](int, int) { return 180.0; },
+      [](int, int) { return 80.0; }, 2.0);
+  const cv::Mat small(240, 320, CV_8UC1, cv::Scalar(180));
+  EXPECT_THROW(MeasureSilhouette(c.plane, {300, 235, 40, 10}, 8, 4.0, 6.0, small), InputError);
 }
 
 }  // namespace

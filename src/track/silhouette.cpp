@@ -1,10 +1,13 @@
 // The silhouette measurement of a detected aircraft in a single frame
 // (see TrackerOptions::silhouette).
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
+#include "deptrack/core/error.hpp"
 #include "deptrack/track/tracker.hpp"
 
 namespace deptrack::track {
@@ -18,13 +21,22 @@ constexpr int kSideFlagPx = 2;
 // One attempt in the window `window` (clipped to the image) around `box`;
 // `grow` receives the sides (bits 0-3: top, bottom, left, right) across which the silhouette runs
 // out of the window (none when it fits, or when it is cut by the image's own edge).
-std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& box,
-                                    const cv::Rect& window, double sigma, double min_area_px,
-                                    unsigned& grow) {
+// With a `reference` (the static scene without the aircraft), the window is
+// the frame's departure from it, offset to mid-grey, and the Coons patch
+// below removes what is left of the scene (a change of light since the
+// reference was taken): textured ground behind the aircraft then cancels.
+std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const cv::Mat& reference,
+                                    const io::PixelBox& box, const cv::Rect& window, double sigma,
+                                    double min_area_px, unsigned& grow, cv::Mat& residual_scratch) {
   grow = 0;
   const cv::Rect r = window & cv::Rect(0, 0, plane.cols, plane.rows);
   if (r.width < 8 || r.height < 8) return std::nullopt;
-  const cv::Mat roi = plane(r);
+  cv::Mat roi = plane(r);
+  if (!reference.empty()) {
+    constexpr double kMidGrey = 128.0;
+    cv::addWeighted(roi, 1.0, reference(r), -1.0, kMidGrey, residual_scratch, CV_8U);
+    roi = residual_scratch;
+  }
   constexpr int kRing = 2;  // border ring width, pixels
 
   // The background inside the window: the Coons patch of its border (each
@@ -282,44 +294,52 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const io::PixelBox& bo
     }
     if (flag(on_edge)) return std::nullopt;
   }
-  // The silhouette's interior contrast: 3/4 of the median departure of the
-  // pixels beyond the threshold (interior noise stays above it). Weights
-  // saturate there, so the centroid is that
-  // of the silhouette's area (rim pixels count by how much of them it
-  // covers), not pulled towards its most contrasted parts.
-  std::vector<float> strong;
+  // The box of the kept parts.
   int x0 = r.width, y0 = r.height, x1 = -1, y1 = -1;
   for (int y = 0; y < r.height; ++y) {
     const auto* m = mask.ptr<std::uint8_t>(y);
-    const auto* d = dep.ptr<float>(y);
     for (int x = 0; x < r.width; ++x) {
       if (!m[x]) continue;
-      strong.push_back(std::abs(d[x]));
       x0 = std::min(x0, x);
       y0 = std::min(y0, y);
       x1 = std::max(x1, x);
       y1 = std::max(y1, y);
     }
   }
-  if (strong.empty()) return std::nullopt;
-  auto median = strong.begin() + static_cast<std::ptrdiff_t>(strong.size() / 2);
-  std::nth_element(strong.begin(), median, strong.end());
-  const double contrast = std::max(0.75 * *median, threshold);
+  if (x1 < 0) return std::nullopt;
   // The anti-aliased rim is below the threshold: one pixel around each
   // part counts too, by its departure in the part's own direction (noise
   // of either sign would otherwise add to the area).
   cv::Mat dark = mask & ~bright;
   cv::dilate(dark, dark, cv::Mat::ones(3, 3, CV_8U));
   cv::dilate(bright, bright, cv::Mat::ones(3, 3, CV_8U));
-  double sw = 0, swx = 0, swy = 0;
+  cv::Mat along(r.size(), CV_32F);
   for (int y = 0; y < r.height; ++y) {
     const auto* dk = dark.ptr<std::uint8_t>(y);
     const auto* br = bright.ptr<std::uint8_t>(y);
     const auto* d = dep.ptr<float>(y);
+    auto* a = along.ptr<float>(y);
+    for (int x = 0; x < r.width; ++x)
+      a[x] = std::max({dk[x] ? -d[x] : 0.0F, br[x] ? d[x] : 0.0F, 0.0F});
+  }
+  // The silhouette's full contrast where it is: 3/4 of the largest
+  // departure within kContrastHalf pixels (interior noise stays above it).
+  // Weights saturate there, so the centroid is that of the silhouette's
+  // area (rim pixels count by how much of them it covers), not pulled
+  // towards its most contrasted parts: an aircraft half in front of the
+  // sky and half in front of the ground departs from each by another
+  // amount.
+  constexpr int kContrastHalf = 3;
+  cv::Mat local_max;
+  cv::dilate(along, local_max, cv::Mat::ones(2 * kContrastHalf + 1, 2 * kContrastHalf + 1, CV_8U));
+  double sw = 0, swx = 0, swy = 0;
+  for (int y = 0; y < r.height; ++y) {
+    const auto* a = along.ptr<float>(y);
+    const auto* lm = local_max.ptr<float>(y);
     for (int x = 0; x < r.width; ++x) {
-      const double along = std::max(dk[x] ? -d[x] : 0.0F, br[x] ? d[x] : 0.0F);
-      if (along <= 0) continue;
-      const double weight = std::min(1.0, along / contrast);
+      if (a[x] <= 0) continue;
+      const double contrast = std::max(0.75 * lm[x], threshold);
+      const double weight = std::min(1.0, a[x] / contrast);
       sw += weight;
       swx += weight * x;
       swy += weight * y;
@@ -342,7 +362,15 @@ constexpr double kMaxWindowPx = 1024.0 * 512.0;
 }  // namespace
 
 std::optional<Silhouette> MeasureSilhouette(const cv::Mat& plane, const io::PixelBox& box,
-                                            int margin_px, double sigma, double min_area_px) {
+                                            int margin_px, double sigma, double min_area_px,
+                                            const cv::Mat& reference) {
+  if (!reference.empty() && (reference.size() != plane.size() || reference.type() != CV_8UC1)) {
+    throw InputError(fmt::format(
+        "silhouette: the reference image is {}x{} {}, the frame {}x{} {}: they must match",
+        reference.cols, reference.rows, cv::typeToString(reference.type()), plane.cols, plane.rows,
+        cv::typeToString(plane.type())));
+  }
+  cv::Mat residual;
   // The box the caller gives may hold only a part of the aircraft: the
   // difference of a resolved silhouette translating sideways is at its
   // ends (a wing tip, the nose, the fin), and a wing seen edge-on moving
@@ -357,7 +385,7 @@ std::optional<Silhouette> MeasureSilhouette(const cv::Mat& plane, const io::Pixe
     const cv::Rect window(box.x - m[2], box.y - m[0], box.width + m[2] + m[3],
                           box.height + m[0] + m[1]);
     unsigned grow = 0;
-    auto s = MeasureIn(plane, box, window, sigma, min_area_px, grow);
+    auto s = MeasureIn(plane, reference, box, window, sigma, min_area_px, grow, residual);
     if (s || grow == 0 || window.area() >= kMaxWindowPx) return s;
     for (int i = 0; i < 4; ++i)
       if (grow & (1u << i)) m[i] *= 2;

@@ -120,7 +120,13 @@ struct Tracker::Impl {
 
   // Background model (TrackerOptions::background), at 1/scale resolution.
   cv::Mat bg_small, bg_model, bg_diff, bg_abs, bg_fg, bg_update, bg_labels, bg_stats, bg_cents;
-  cv::Mat fg_labels, fg_stats, fg_cents;  // WithForeground's scratch
+  cv::Mat fg_labels, fg_stats, fg_cents;      // WithForeground's scratch
+  cv::Mat bg_ref, bg_ref_small, bg_ref_mask;  // full-resolution reference (UpdateReference)
+  // Model pixels where the reference is known to hold the scene (255): set
+  // where a frame is copied in; clear at first (the first frame may hold
+  // the aircraft) and around where a track is confirmed (the model may have
+  // learned an aircraft lined up there before it moved).
+  cv::Mat bg_ref_clean;
   int bg_frames = 0;
   std::int64_t bg_updates = 0;
   std::vector<Blob> sil_candidates;
@@ -225,8 +231,7 @@ struct Tracker::Impl {
   }
 
   std::optional<Silhouette> MeasureSilhouetteIn(const Past& cur, const io::PixelBox& box) {
-    return MeasureSilhouette(cur.plane, WithForeground(box), opts.silhouette_margin_px,
-                             opts.silhouette_sigma, opts.silhouette_min_area_px);
+    return MeasureAround(cur, WithForeground(box));
   }
 
   // `box` grown to the background model's foreground parts that overlap it.
@@ -435,15 +440,77 @@ struct Tracker::Impl {
     cv::absdiff(bg_diff, cv::Scalar(offset), bg_abs);
     cv::compare(bg_abs, cv::Scalar(thr), bg_fg, cv::CMP_GE);
     cv::compare(bg_abs, cv::Scalar(thr), bg_update, cv::CMP_LT);
-    if (bg_updates % 16 == 0) bg_update.setTo(255);
+    cv::Rect frozen;  // the track's window, in model pixels: never blended in
     if (tracking) {
       io::PixelBox b = last_silhouette.empty() ? last_blob.bbox : last_silhouette;
       const int grow = std::max(b.width, b.height) / 2 + opts.silhouette_margin_px;
-      const cv::Rect w((b.x - grow) / s, (b.y - grow) / s, (b.width + 2 * grow) / s + 2,
-                       (b.height + 2 * grow) / s + 2);
-      bg_update(w & cv::Rect(0, 0, small.width, small.height)).setTo(0);
+      frozen = cv::Rect((b.x - grow) / s, (b.y - grow) / s, (b.width + 2 * grow) / s + 2,
+                        (b.height + 2 * grow) / s + 2) &
+               cv::Rect(0, 0, small.width, small.height);
     }
+    UpdateReference(cur, frozen);
+    if (bg_updates % 16 == 0) bg_update.setTo(255);
+    bg_update(frozen).setTo(0);
     cv::accumulateWeighted(bg_small, bg_model, opts.background_rate, bg_update);
+  }
+
+  // The full-resolution reference of the static scene for silhouettes
+  // (MeasureSilhouette's `reference`): the newest frame's pixels where the
+  // model finds no foreground (its foreground grown by one model pixel, so
+  // the aircraft's faint rim stays out) outside the track's window. Where
+  // the aircraft is, the reference keeps the scene from before it came.
+  void UpdateReference(const Past& cur, const cv::Rect& frozen) {
+    if (bg_ref.empty()) {
+      bg_ref = cur.plane.clone();
+      bg_ref_clean = cv::Mat::zeros(bg_update.size(), CV_8UC1);
+      return;
+    }
+    // Every 4th frame: the scene changes slowly, and a 1080p copy costs.
+    if (cur.index % 4 != 0) return;
+    cv::erode(bg_update, bg_ref_small, cv::Mat::ones(3, 3, CV_8U));
+    bg_ref_small(frozen).setTo(0);
+    const int s = BackgroundScale();
+    cv::resize(bg_ref_small, bg_ref_mask, cv::Size(bg_ref_small.cols * s, bg_ref_small.rows * s), 0,
+               0, cv::INTER_NEAREST);
+    const cv::Rect covered(0, 0, bg_ref_mask.cols, bg_ref_mask.rows);
+    cur.plane(covered).copyTo(bg_ref(covered), bg_ref_mask);
+    bg_ref_clean |= bg_ref_small;
+  }
+  // Whether the reference is clean over all but kSuspectFraction of the
+  // model pixels within half the box's size around `box`.
+  bool ReferenceClean(const io::PixelBox& box) const {
+    if (bg_ref_clean.empty()) return false;
+    const cv::Rect around = ModelRect(box, std::max(box.width, box.height) / 2);
+    constexpr double kSuspectFraction = 0.01;
+    return !around.empty() &&
+           cv::countNonZero(bg_ref_clean(around)) >= (1.0 - kSuspectFraction) * around.area();
+  }
+  // `box` grown by `grow` on each side, in model pixels, clipped to the model.
+  cv::Rect ModelRect(const io::PixelBox& box, int grow) const {
+    const int s = BackgroundScale();
+    return cv::Rect((box.x - grow) / s, (box.y - grow) / s, (box.width + 2 * grow) / s + 1,
+                    (box.height + 2 * grow) / s + 1) &
+           cv::Rect(0, 0, bg_model.cols, bg_model.rows);
+  }
+
+  // The silhouette around `box`. Where the reference is clean the
+  // silhouette is measured against it first (textured ground, the
+  // horizon). Where it may hold the aircraft itself (in view from the first
+  // frame, or lined up long enough for the model to learn it), its ghost
+  // would join the silhouette: the window's border is tried first then,
+  // the reference only where that fails (a border on textured ground).
+  std::optional<Silhouette> MeasureAround(const Past& cur, const io::PixelBox& box) const {
+    auto against = [&](const cv::Mat& reference) {
+      return MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px, opts.silhouette_sigma,
+                               opts.silhouette_min_area_px, reference);
+    };
+    if (!BackgroundReady() || bg_ref.empty()) return against(cv::Mat());
+    if (ReferenceClean(box)) {
+      if (auto sil = against(bg_ref)) return sil;
+      return against(cv::Mat());
+    }
+    if (auto sil = against(cv::Mat())) return sil;
+    return against(bg_ref);
   }
 
   // Acquisition candidates from the background model: foreground parts of
@@ -483,8 +550,7 @@ struct Tracker::Impl {
                              bg_stats.at<int>(l, cv::CC_STAT_WIDTH) * s,
                              bg_stats.at<int>(l, cv::CC_STAT_HEIGHT) * s};
       // The box is a foreground part already: no growing by WithForeground.
-      const auto sil = MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px,
-                                         opts.silhouette_sigma, opts.silhouette_min_area_px);
+      const auto sil = MeasureAround(cur, box);
       // The silhouette must hold the foreground part (to a model pixel):
       // a part of the silhouette measured in a window that cuts it is not.
       const cv::Rect part(box.x + s, box.y + s, std::max(1, box.width - 2 * s),
@@ -686,6 +752,10 @@ struct Tracker::Impl {
   }
 
   void Confirm(const Tentative tent) {  // a copy: the hypotheses are cleared
+    if (!bg_ref_clean.empty()) {
+      const io::PixelBox& b = tent.last.bbox;
+      bg_ref_clean(ModelRect(b, 0)).setTo(0);
+    }
     tentatives.clear();
     sil_tentatives.clear();
     tracking = true;

@@ -239,13 +239,20 @@ struct Blob {
 // centroid of the pixels departing from it by more than sigma × the
 // border's noise. nullopt when there is no clean silhouette (too small, or
 // more than a few of its pixels on the window border: clutter, a cloud).
+// With a `reference` image of the scene without the aircraft (CV_8UC1, the
+// frame's size; empty: none), the departure is measured from it instead,
+// and the border's patch removes only what changed since (light): the
+// silhouette of an aircraft in front of textured ground or across the
+// horizon is then found whole. A reference of another size or type →
+// InputError.
 struct Silhouette {
   Eigen::Vector2d px{0, 0};
   double area_px = 0.0;  // Σ departure / the departure's 95th percentile
   io::PixelBox bbox;
 };
 std::optional<Silhouette> MeasureSilhouette(const cv::Mat& plane, const io::PixelBox& box,
-                                            int margin_px, double sigma, double min_area_px);
+                                            int margin_px, double sigma, double min_area_px,
+                                            const cv::Mat& reference = cv::Mat());
 
 // The image stages: difference, threshold band, open/close, connected
 // components, merging of nearby components, centroids. Work is confined to
