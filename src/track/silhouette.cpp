@@ -174,16 +174,17 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const cv::Mat& referen
   }
   cv::Mat mask(r.size(), CV_8UC1);  // the kept parts (set below)
   // The parts of the silhouette. Isolated noise pixels are not the
-  // aircraft: parts of fewer than kMinPart pixels go. The parts that
-  // overlap the box the caller gave are the aircraft (something else in
-  // the window, a bird passing, is not); then any part of the other tone
-  // (brighter than the background where the aircraft's parts are darker,
-  // or the reverse) of at least kJoinAreaFraction of the aircraft's area
-  // and kJoinMinPartPx pixels within kJoinGapFraction of its size (its box's larger side) joins it:
-  // where the shading of a two-tone silhouette crosses the sky's level a
-  // band of it departs from nothing, and the fin lit by a low sun is a part
-  // apart from the body in shade below it. A part of the same tone nearby
-  // is another object (a bird overtaking the aircraft).
+  // aircraft: parts of fewer than kMinPart pixels go. The aircraft grows
+  // from its main part (below) by the parts within kJoinGapFraction of its
+  // size (its box's larger side): those of its tone that overlap the box
+  // the caller gave (something else in the window, a bird passing, is
+  // not), and those of the other tone (brighter than the background where
+  // the aircraft's parts are darker, or the reverse) of at least
+  // kJoinAreaFraction of its area and kJoinMinPartPx pixels: where the
+  // shading of a two-tone silhouette crosses the sky's level a band of it
+  // departs from nothing, and the fin lit by a low sun is a part apart
+  // from the body in shade below it. A part of the same tone nearby but
+  // outside the box is another object (a bird overtaking the aircraft).
   constexpr int kMinPart = 3;
   constexpr double kJoinAreaFraction = 0.05;
   constexpr int kJoinMinPartPx = 12;  // and of at least this many pixels
@@ -235,27 +236,40 @@ std::optional<Silhouette> MeasureIn(const cv::Mat& plane, const cv::Mat& referen
     const double joined_tone = main_part > 0 ? tone[static_cast<size_t>(main_part)] : 0.0;
     cv::Rect joined;
     double joined_area = 0;
-    for (int i = 1; i < n; ++i) {
-      if (area_of(i) < kMinPart || (part_of(i) & inner).area() == 0 ||
-          (tone[static_cast<size_t>(i)] > 0) != (joined_tone > 0))
-        continue;
-      keep[static_cast<size_t>(i)] = 1;
-      joined = joined.area() == 0 ? part_of(i) : (joined | part_of(i));
-      joined_area += area_of(i);
+    if (main_part > 0) {
+      keep[static_cast<size_t>(main_part)] = 1;
+      joined = part_of(main_part);
+      joined_area = area_of(main_part);
     }
+    // From the main part the aircraft grows by the parts that reach it
+    // (within kJoinGapFraction of its size): of its tone, those that
+    // overlap the box too (the engines and wings apart from the body after
+    // the threshold); of the other tone, the large ones. Something else of
+    // its tone in a large box (specks far off) stays out.
     // Beyond this many parts the window is clutter: the joining (quadratic
-    // in the parts) is skipped.
+    // in the parts) is skipped, and the parts of the main tone that
+    // overlap the box are the aircraft.
     constexpr int kMaxJoinParts = 256;
+    if (n > kMaxJoinParts && main_part > 0) {
+      for (int i = 1; i < n; ++i) {
+        if (area_of(i) < kMinPart || (part_of(i) & inner).area() == 0 ||
+            (tone[static_cast<size_t>(i)] > 0) != (joined_tone > 0))
+          continue;
+        keep[static_cast<size_t>(i)] = 1;
+      }
+    }
     for (bool grew = joined.area() > 0 && n <= kMaxJoinParts; grew;) {
       grew = false;
       const int gap = static_cast<int>(kJoinGapFraction * std::max(joined.width, joined.height));
       const cv::Rect reach(joined.x - gap, joined.y - gap, joined.width + 2 * gap,
                            joined.height + 2 * gap);
       for (int i = 1; i < n; ++i) {
-        if (keep[static_cast<size_t>(i)] || area_of(i) < kJoinMinPartPx ||
-            (tone[static_cast<size_t>(i)] > 0) == (joined_tone > 0) ||
-            area_of(i) < kJoinAreaFraction * joined_area || (part_of(i) & reach).area() == 0)
-          continue;
+        if (keep[static_cast<size_t>(i)] || (part_of(i) & reach).area() == 0) continue;
+        const bool same_tone = (tone[static_cast<size_t>(i)] > 0) == (joined_tone > 0);
+        const bool joins = same_tone ? area_of(i) >= kMinPart && (part_of(i) & inner).area() > 0
+                                     : area_of(i) >= kJoinMinPartPx &&
+                                           area_of(i) >= kJoinAreaFraction * joined_area;
+        if (!joins) continue;
         keep[static_cast<size_t>(i)] = 1;
         joined |= part_of(i);
         joined_area += area_of(i);

@@ -120,8 +120,9 @@ struct Tracker::Impl {
 
   // Background model (TrackerOptions::background), at 1/scale resolution.
   cv::Mat bg_small, bg_model, bg_diff, bg_abs, bg_fg, bg_update, bg_labels, bg_stats, bg_cents;
-  cv::Mat fg_labels, fg_stats, fg_cents;      // WithForeground's scratch
-  cv::Mat bg_ref, bg_ref_small, bg_ref_mask;  // full-resolution reference (UpdateReference)
+  cv::Mat fg_labels, fg_stats, fg_cents;  // WithForeground's scratch
+  cv::Mat bg_ref, bg_ref_small, bg_ref_mask,
+      bg_ref_still;  // full-resolution reference (UpdateReference)
   // Model pixels where the reference is known to hold the scene (255): set
   // where a frame is copied in; clear at first (the first frame may hold
   // the aircraft) and around where a track is confirmed (the model may have
@@ -473,6 +474,17 @@ struct Tracker::Impl {
     cv::resize(bg_ref_small, bg_ref_mask, cv::Size(bg_ref_small.cols * s, bg_ref_small.rows * s), 0,
                0, cv::INTER_NEAREST);
     const cv::Rect covered(0, 0, bg_ref_mask.cols, bg_ref_mask.rows);
+    // Only what stood still over the last kStillFrames frames: a thin
+    // moving part (a wing edge-on, too faint in the model to be its
+    // foreground) would otherwise be copied in and leave its ghost along
+    // the track.
+    constexpr std::size_t kStillFrames = 4;
+    if (ring.size() > kStillFrames) {
+      const cv::Mat& before = ring[ring.size() - 1 - kStillFrames].plane;
+      cv::absdiff(cur.plane(covered), before(covered), bg_ref_still);
+      cv::compare(bg_ref_still, cv::Scalar(opts.background_diff_gray), bg_ref_still, cv::CMP_LT);
+      bg_ref_mask &= bg_ref_still;
+    }
     cur.plane(covered).copyTo(bg_ref(covered), bg_ref_mask);
     bg_ref_clean |= bg_ref_small;
   }
