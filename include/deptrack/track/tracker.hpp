@@ -142,6 +142,10 @@ struct TrackerOptions {
   // is re-measured as a silhouette and becomes a candidate of the same M-of-N
   // and motion checks as a difference blob (a stationary object, a bird, a
   // cloud edge or a shake do not move like an aircraft through N frames).
+  // Beside it the tracker keeps a full-resolution reference of the scene
+  // (what stood still and was not foreground, outside the track's window),
+  // against which silhouettes are measured where the window's border
+  // cannot describe the background (textured ground, the horizon).
   bool background = true;
   int background_scale = 4;
   double background_rate = 0.02;
