@@ -681,5 +681,32 @@ TEST(BlobDetector, MergesTheTwoLobesAndMeasuresTheirBalance) {
   EXPECT_TRUE(detector.Detect(b.plane, a.plane, {120, 0, 80, 120}, 0.0, 20.0).blobs.empty());
 }
 
+TEST(Tracker, FollowsASmallTargetSlowingToACrawl) {
+  // A 6 x 3 px aircraft climbing away almost along the line of sight: 2.7
+  // px per frame at first, 0.05 px per frame after 600 frames. Its
+  // difference even frame_gap_max frames apart is then a pixel or two; the
+  // silhouette where the last one was still finds it.
+  const Scene scene({640, 480});
+  const auto at = [](double frames) {
+    return Eigen::Vector2d(100.0 + 400.0 * (1.0 - std::exp(-frames / 150.0)),
+                           300.0 - 60.0 * (1.0 - std::exp(-frames / 150.0)));
+  };
+  Tracker tracker(scene.image(), TrackerOptions{});
+  constexpr int kFrames = 700;
+  const FeedResult run = Feed(tracker, scene, kFrames, [&](int i) {
+    MovingEllipse e{at(i), {0.0, 0.0}, 3.0, 1.5};
+    return std::vector{e};
+  });
+  EXPECT_TRUE(tracker.tracking());
+  int late_detections = 0;
+  for (const auto& o : run.obs) {
+    if (o.state != io::DetectionState::kDetected) continue;
+    const double frames = static_cast<double>(o.t - kT0) / static_cast<double>(kFramePeriodNs);
+    EXPECT_LT((o.px - at(frames)).norm(), 0.5) << "frame " << o.frame;
+    if (o.frame >= kFrames - 200) ++late_detections;
+  }
+  EXPECT_GE(late_detections, 190);
+}
+
 }  // namespace
 }  // namespace deptrack::track

@@ -373,13 +373,18 @@ struct Tracker::Impl {
 
   // The silhouette path of a running track: the last silhouette's box moved
   // to the prediction at the newer frame's time, measured in that frame
-  // alone; accepted inside the gate and at a consistent size.
+  // alone; accepted inside the gate and at a consistent size. Used for a
+  // resolved target, and for a small one creeping under kSlowPxPerFrame (a
+  // distant aircraft flying almost along the line of sight), whose
+  // difference even frame_gap_max frames apart is a pixel or two.
+  static constexpr double kSlowPxPerFrame = 1.0;
   std::optional<io::Observation2d> FollowSilhouette(const Past& cur, double period_s) {
     if (!opts.silhouette || !opts.silhouette_follow || last_silhouette.empty() ||
-        last_silhouette_area_px <= 0 ||
-        std::max(last_silhouette.width, last_silhouette.height) <= kPointLikePx) {
+        last_silhouette_area_px <= 0) {
       return std::nullopt;
     }
+    const bool resolved = std::max(last_silhouette.width, last_silhouette.height) > kPointLikePx;
+    if (!resolved && kf.velocity_px_s().norm() * period_s >= kSlowPxPerFrame) return std::nullopt;
     const PixelKalman pred = kf.Predicted(cur.utc, Q());
     if (!image.Contains(pred.position_px())) return std::nullopt;
     const auto box = LastSilhouetteAt(cur, pred.position_px());
