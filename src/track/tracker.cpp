@@ -232,7 +232,9 @@ struct Tracker::Impl {
   }
 
   std::optional<Silhouette> MeasureSilhouetteIn(const Past& cur, const io::PixelBox& box) {
-    return MeasureAround(cur, WithForeground(box));
+    const bool recent =
+        !last_silhouette.empty() && cur.index - last_silhouette_frame <= kSilhouetteMemoryFrames;
+    return MeasureAround(cur, WithForeground(box), recent ? last_silhouette_area_px : 0.0);
   }
 
   // `box` grown to the background model's foreground parts that overlap it.
@@ -341,6 +343,13 @@ struct Tracker::Impl {
       }
       if (const auto sil = MeasureSilhouetteIn(cur, box)) {
         if (CutByEdge(sil->bbox)) return coast();
+        // With a recent silhouette, this one must be of its size: the
+        // window around a blob can hold something larger (a cloud, the
+        // ghost of a scene change), onto which the filter would be moved.
+        if (LastSilhouetteAt(cur, blob.px)) {
+          const double ratio = sil->area_px / last_silhouette_area_px;
+          if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return coast();
+        }
         if (before != nullptr) kf = *before;
         AdoptSilhouette(cur, sil->px);
         return SilhouetteObservation(cur, *sil);
@@ -516,13 +525,30 @@ struct Tracker::Impl {
   // frame, or lined up long enough for the model to learn it), its ghost
   // would join the silhouette: the window's border is tried first then,
   // the reference only where that fails (a border on textured ground).
-  std::optional<Silhouette> MeasureAround(const Past& cur, const io::PixelBox& box) const {
+  // Where the reference is clean and a running track expects an area
+  // (`expected_area_px` > 0), both are measured and the one nearer that
+  // area is taken: against the
+  // reference, the border finds a part of an aircraft on textured ground;
+  // against the border, the reference shows what changed where it could not
+  // be refreshed (a drifting cloud behind the track's window, a ghost).
+  std::optional<Silhouette> MeasureAround(const Past& cur, const io::PixelBox& box,
+                                          double expected_area_px = 0.0) const {
     auto against = [&](const cv::Mat& reference) {
       return MeasureSilhouette(cur.plane, box, opts.silhouette_margin_px, opts.silhouette_sigma,
                                opts.silhouette_min_area_px, reference);
     };
     if (!BackgroundReady() || bg_ref.empty()) return against(cv::Mat());
-    if (ReferenceClean(box)) {
+    const bool clean = ReferenceClean(box);
+    if (clean && expected_area_px > 0) {
+      auto with = against(bg_ref);
+      auto without = against(cv::Mat());
+      if (!with || !without) return with ? with : without;
+      const auto misfit = [&](const Silhouette& s) {
+        return std::abs(std::log(s.area_px / expected_area_px));
+      };
+      return misfit(*with) <= misfit(*without) ? with : without;
+    }
+    if (clean) {
       if (auto sil = against(bg_ref)) return sil;
       return against(cv::Mat());
     }
