@@ -374,6 +374,32 @@ TEST(Tracker, ABirdDoesNotStealARunningTrack) {
   }
 }
 
+TEST(Tracker, ALargeObjectAppearingBesideTheTrackDoesNotCaptureIt) {
+  // A large dark object appears at frame 50 (a vehicle, a cloud's shadow
+  // edge, a ghost of the scene) 6 px above the aircraft's path, ahead of it,
+  // and stays: it is foreground in the background model, next to the
+  // aircraft in every silhouette window while the aircraft passes it.
+  const Scene scene({640, 480});
+  Tracker tracker(scene.image(), TrackerOptions{});
+  const Eigen::Vector2d at80 = kAircraft.At(kT0 + 80 * kFramePeriodNs);
+  const MovingEllipse object{{at80.x(), at80.y() - 34.0}, {0.0, 0.0}, 30.0, 20.0, 60};
+  const FeedResult run = Feed(tracker, scene, 130, [&](int i) {
+    if (i < 50) return std::vector{kAircraft};
+    return std::vector{kAircraft, object};
+  });
+  EXPECT_TRUE(tracker.tracking());
+  EXPECT_EQ(tracker.stats().tracks_dropped, 0);
+  int detected_after = 0;
+  for (const auto& obs : run.obs) {
+    if (obs.state != io::DetectionState::kDetected) continue;
+    EXPECT_LT((obs.px - kAircraft.At(obs.t)).norm(), 1.0)
+        << "frame " << obs.frame << " area " << obs.area_px << " box " << obs.bbox.width << "x"
+        << obs.bbox.height << " sigma " << obs.sigma_px;
+    if (obs.frame >= 50) ++detected_after;
+  }
+  EXPECT_GT(detected_after, 60);
+}
+
 TEST(Tracker, AnIlluminationStepIsSkippedNotDetected) {
   const Scene scene({640, 480});
   Tracker tracker(scene.image(), TrackerOptions{});

@@ -343,10 +343,11 @@ struct Tracker::Impl {
       }
       if (const auto sil = MeasureSilhouetteIn(cur, box)) {
         if (CutByEdge(sil->bbox)) return coast();
-        // With a recent silhouette, this one must be of its size: the
-        // window around a blob can hold something larger (a cloud, the
-        // ghost of a scene change), onto which the filter would be moved.
-        if (LastSilhouetteAt(cur, blob.px)) {
+        // With a silhouette earlier in this track, this one must be of its
+        // size: the window around a blob can hold something larger (a
+        // cloud, the ghost of a scene change, an object the aircraft
+        // passes), onto which the filter would be moved.
+        if (last_silhouette_area_px > 0) {
           const double ratio = sil->area_px / last_silhouette_area_px;
           if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return coast();
         }
