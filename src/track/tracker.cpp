@@ -121,8 +121,8 @@ struct Tracker::Impl {
   // Background model (TrackerOptions::background), at 1/scale resolution.
   cv::Mat bg_small, bg_model, bg_diff, bg_abs, bg_fg, bg_update, bg_labels, bg_stats, bg_cents;
   cv::Mat fg_labels, fg_stats, fg_cents;  // WithForeground's scratch
-  cv::Mat bg_ref, bg_ref_small, bg_ref_mask,
-      bg_ref_still;  // full-resolution reference (UpdateReference)
+  // The full-resolution reference (UpdateReference) and its scratch.
+  cv::Mat bg_ref, bg_ref_small, bg_ref_mask, bg_ref_still;
   // Model pixels where the reference is known to hold the scene (255): set
   // where a frame is copied in; clear at first (the first frame may hold
   // the aircraft) and around where a track is confirmed (the model may have
@@ -473,8 +473,10 @@ struct Tracker::Impl {
   // The full-resolution reference of the static scene for silhouettes
   // (MeasureSilhouette's `reference`): the newest frame's pixels where the
   // model finds no foreground (its foreground grown by one model pixel, so
-  // the aircraft's faint rim stays out) outside the track's window. Where
-  // the aircraft is, the reference keeps the scene from before it came.
+  // the aircraft's faint rim stays out), outside the track's window, that
+  // stood still (below). Where the aircraft is, the reference keeps the
+  // scene from before it came. (A model pixel is marked clean when it may
+  // be copied, even where a moving part kept some of its pixels out.)
   void UpdateReference(const Past& cur, const cv::Rect& frozen) {
     if (bg_ref.empty()) {
       bg_ref = cur.plane.clone();
