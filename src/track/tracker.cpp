@@ -346,10 +346,15 @@ struct Tracker::Impl {
         // With a silhouette earlier in this track, this one must be of its
         // size: the window around a blob can hold something larger (a
         // cloud, the ghost of a scene change, an object the aircraft
-        // passes), onto which the filter would be moved.
+        // passes), onto which the filter would be moved. The bound widens
+        // by a factor max_area_ratio per kAreaMemoryFrames since that
+        // silhouette, as the aircraft's own size changes with its range.
         if (last_silhouette_area_px > 0) {
+          constexpr double kAreaMemoryFrames = 60.0;
+          const double since = static_cast<double>(cur.index - last_silhouette_frame);
+          const double bound = std::pow(opts.max_area_ratio, 1.0 + since / kAreaMemoryFrames);
           const double ratio = sil->area_px / last_silhouette_area_px;
-          if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return coast();
+          if (ratio > bound || ratio < 1.0 / bound) return coast();
         }
         if (before != nullptr) kf = *before;
         AdoptSilhouette(cur, sil->px);
