@@ -272,6 +272,13 @@ struct Tracker::Impl {
     return {grown.x, grown.y, grown.width, grown.height};
   }
 
+  // Whether a silhouette's area is within a factor `bound` either way of
+  // the track's last silhouette's.
+  bool NearLastArea(const Silhouette& sil, double bound) const {
+    const double ratio = sil.area_px / last_silhouette_area_px;
+    return ratio <= bound && ratio >= 1.0 / bound;
+  }
+
   // The detection observation of a silhouette measured in frame `cur`; one
   // wholly inside the image is remembered for the next frames' windows.
   io::Observation2d SilhouetteObservation(const Past& cur, const Silhouette& sil) {
@@ -304,8 +311,7 @@ struct Tracker::Impl {
     if (!box) return std::nullopt;
     const auto sil = MeasureSilhouetteIn(cur, *box);
     if (!sil || CutByEdge(sil->bbox)) return std::nullopt;
-    const double ratio = sil->area_px / last_silhouette_area_px;
-    if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return std::nullopt;
+    if (!NearLastArea(*sil, opts.max_area_ratio)) return std::nullopt;
     const Eigen::Vector2d at_t = sil->px - pred.velocity_px_s() * lead_s;
     if (pred.Mahalanobis2(at_t, R()) > opts.gate_chi2) return std::nullopt;
     kf.Update(at_t, R());
@@ -353,8 +359,7 @@ struct Tracker::Impl {
           constexpr double kAreaMemoryFrames = 60.0;
           const double since = static_cast<double>(cur.index - last_silhouette_frame);
           const double bound = std::pow(opts.max_area_ratio, 1.0 + since / kAreaMemoryFrames);
-          const double ratio = sil->area_px / last_silhouette_area_px;
-          if (ratio > bound || ratio < 1.0 / bound) return coast();
+          if (!NearLastArea(*sil, bound)) return coast();
         }
         if (before != nullptr) kf = *before;
         AdoptSilhouette(cur, sil->px);
@@ -406,8 +411,7 @@ struct Tracker::Impl {
     if (!box) return std::nullopt;
     const auto sil = MeasureSilhouetteIn(cur, *box);
     if (!sil || CutByEdge(sil->bbox)) return std::nullopt;
-    const double ratio = sil->area_px / last_silhouette_area_px;
-    if (ratio > opts.max_area_ratio || ratio < 1.0 / opts.max_area_ratio) return std::nullopt;
+    if (!NearLastArea(*sil, opts.max_area_ratio)) return std::nullopt;
     const double r = MeasuredR(sil_noise);
     if (pred.Mahalanobis2(sil->px, r) > opts.gate_chi2) return std::nullopt;
     kf = pred;
@@ -535,10 +539,9 @@ struct Tracker::Impl {
   // the reference only where that fails (a border on textured ground).
   // Where the reference is clean and a running track expects an area
   // (`expected_area_px` > 0), both are measured and the one nearer that
-  // area is taken: against the
-  // reference, the border finds a part of an aircraft on textured ground;
-  // against the border, the reference shows what changed where it could not
-  // be refreshed (a drifting cloud behind the track's window, a ghost).
+  // area is taken: on textured ground the border finds only a part of the
+  // aircraft, while the reference shows whatever changed where it could not
+  // be refreshed (a cloud drifting behind the track's window).
   std::optional<Silhouette> MeasureAround(const Past& cur, const io::PixelBox& box,
                                           double expected_area_px = 0.0) const {
     auto against = [&](const cv::Mat& reference) {
