@@ -83,6 +83,48 @@ TEST(Track2dCsv, WriteReadRoundTrip) {
   }
 }
 
+TEST(Track2dCsv, SeveralHypothesesOfOneCameraShareStampsAndKeepTheirIds) {
+  TempDir dir;
+  io::Track2d track;
+  track.camera = "master";
+  for (int i = 0; i < 4; ++i) {
+    io::Observation2d o;
+    o.t = 1'400'000'000 * kNsPerSecond + (i / 2) * 33'333'333;  // two per stamp
+    o.frame = i / 2;
+    o.px = {100.0 + 50 * (i % 2), 200.0};
+    o.track = i % 2;
+    o.fused = i % 2 == 0 ? 1 : 0;
+    track.obs.push_back(o);
+  }
+  const auto path = (dir.path() / "t.csv").string();
+  io::WriteTrack2dCsv(path, track);
+  const auto back = io::ReadTrack2dCsv(path, "master");
+  EXPECT_TRUE(back.rejected.empty());
+  ASSERT_EQ(back.value.obs.size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(back.value.obs[i].track, i % 2);
+    EXPECT_EQ(back.value.obs[i].fused, i % 2 == 0 ? 1 : 0);
+    EXPECT_EQ(back.value.obs[i].px.x(), 100.0 + 50 * (i % 2));
+  }
+  // Without the columns: not known. A bad cell names its column and line.
+  const auto bad = dir.Write("b.csv",
+                             "utc,frame,u_px,v_px,area_px,state,sigma_px,track,fused\n"
+                             "11:29:13.000,1,100,200,30,detected,,0,1\n"
+                             "11:29:13.000,1,150,200,30,detected,,1,0\n"
+                             "11:29:13.000,1,160,200,30,detected,,1,0\n"  // same stamp and id
+                             "11:29:13.033,2,101,200,30,detected,,0.5,1\n"
+                             "11:29:13.066,3,102,200,30,detected,,0,yes\n");
+  const auto r = io::ReadTrack2dCsv(bad, "m");
+  ASSERT_EQ(r.value.obs.size(), 2u);
+  ASSERT_EQ(r.rejected.size(), 3u);
+  EXPECT_EQ(r.rejected[0].line, 5);
+  EXPECT_NE(r.rejected[0].message.find("track"), std::string::npos) << r.rejected[0].str();
+  EXPECT_EQ(r.rejected[1].line, 6);
+  EXPECT_NE(r.rejected[1].message.find("fused"), std::string::npos) << r.rejected[1].str();
+  EXPECT_EQ(r.rejected[2].line, 4);
+  EXPECT_NE(r.rejected[2].message.find("duplicate"), std::string::npos) << r.rejected[2].str();
+}
+
 TEST(Track2dCsv, BadRowsAreNamedAndTheRestKept) {
   TempDir dir;
   const auto path = dir.Write("t.csv",

@@ -10,6 +10,7 @@
 #include <functional>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#include <set>
 #include <sstream>
 
 #include "deptrack/core/error.hpp"
@@ -732,6 +733,99 @@ TEST(Tracker, FollowsASmallTargetSlowingToACrawl) {
     if (o.frame >= kFrames - 200) ++late_detections;
   }
   EXPECT_GE(late_detections, 190);
+}
+
+}  // namespace
+}  // namespace deptrack::track
+
+namespace deptrack::track {
+namespace {
+
+// Another aircraft-like object (a landing aircraft on the parallel runway)
+// crosses the start region from frame 0, before the departure appears.
+const MovingEllipse kLanding{{300.0, 200.0}, {-1.0, 0.0}, 10.0, 3.5, 80};
+
+std::vector<MovingEllipse> LandingThenDeparture(int i) {
+  if (i < 30) return {kLanding};
+  return {kLanding, kAircraft};
+}
+
+TEST(MultiTracker, AnObjectHoldingATrackDoesNotKeepTheDepartureFromBeingFound) {
+  const Scene scene({640, 480});
+  constexpr int kFrames = 160;
+  // One tracker (the control): it follows the first object and never
+  // sees the departure.
+  {
+    TrackerOptions one;
+    one.max_tracks = 1;
+    MultiTracker tracker(scene.image(), one);
+    int on_departure = 0;
+    for (int i = 0; i < kFrames; ++i) {
+      for (const auto& o : tracker.Process(scene.Render(i, LandingThenDeparture(i)))) {
+        if (o.state == io::DetectionState::kDetected && (o.px - kAircraft.At(o.t)).norm() < 2.0)
+          ++on_departure;
+      }
+    }
+    EXPECT_EQ(on_departure, 0);
+  }
+  MultiTracker tracker(scene.image(), TrackerOptions{});
+  std::vector<io::Observation2d> obs;
+  for (int i = 0; i < kFrames; ++i) {
+    for (auto& o : tracker.Process(scene.Render(i, LandingThenDeparture(i)))) obs.push_back(o);
+  }
+  for (auto& o : tracker.Flush()) obs.push_back(o);
+  EXPECT_EQ(tracker.tracking(), 2);
+  // Two ids, one per object; every detection lies on its object.
+  int landing_id = -1, departure_id = -1, departure_detections = 0;
+  for (const auto& o : obs) {
+    if (o.state != io::DetectionState::kDetected) continue;
+    const bool on_landing = (o.px - kLanding.At(o.t)).norm() < 1.0;
+    const bool on_departure = (o.px - kAircraft.At(o.t)).norm() < 1.0;
+    ASSERT_TRUE(on_landing || on_departure) << "frame " << o.frame << " track " << o.track;
+    int& id = on_landing ? landing_id : departure_id;
+    if (id < 0) id = o.track;
+    EXPECT_EQ(o.track, id) << "frame " << o.frame;
+    if (on_departure) ++departure_detections;
+  }
+  EXPECT_GE(landing_id, 0);
+  EXPECT_GE(departure_id, 0);
+  EXPECT_NE(landing_id, departure_id);
+  // Confirmed within M of N frames of its appearance, then every frame.
+  EXPECT_GT(departure_detections, kFrames - 30 - 12);
+  // Released in time order.
+  for (std::size_t i = 1; i < obs.size(); ++i) EXPECT_LE(obs[i - 1].t, obs[i].t) << i;
+}
+
+TEST(MultiTracker, TwoObjectsThatBecomeOneEndAsOneTrack) {
+  // Two objects 40 px apart, the upper closing in on the lower at 0.5 px
+  // per frame; from frame 80 on they are one object. Each had its own
+  // track; one track is left, on the object.
+  const Scene scene({640, 480});
+  const MovingEllipse lower{{60.0, 300.0}, {1.5, 0.0}};
+  constexpr int kJoin = 80;
+  auto shapes = [&](int i) {
+    MovingEllipse upper{{60.0, 300.0 - 0.5 * kJoin}, {1.5, 0.5}};
+    if (i >= kJoin) upper = lower;
+    return std::vector{lower, upper};
+  };
+  MultiTracker tracker(scene.image(), TrackerOptions{});
+  std::set<int> ids_before, ids_after;
+  int detections_after = 0;
+  for (int i = 0; i < 160; ++i) {
+    for (const auto& o : tracker.Process(scene.Render(i, shapes(i)))) {
+      if (i < kJoin - 20) ids_before.insert(o.track);
+      if (i > kJoin + 20) {
+        ids_after.insert(o.track);
+        if (o.state != io::DetectionState::kDetected) continue;
+        ++detections_after;
+        EXPECT_LT((o.px - lower.At(o.t)).norm(), 1.0) << "frame " << o.frame;
+      }
+    }
+  }
+  EXPECT_EQ(ids_before.size(), 2u);
+  EXPECT_EQ(ids_after.size(), 1u);
+  EXPECT_EQ(tracker.tracking(), 1);
+  EXPECT_GT(detections_after, 50);
 }
 
 }  // namespace

@@ -26,7 +26,7 @@ out=out/matrix
 mkdir -p "$out"
 summary=$out/summary.md
 {
-  echo "| entry | first/last wholly in view (km), master | first/last tracked (km), master | continuity master 0.3–1/1–2/2–3/3–5 km | continuity remote | smoothed H SD / RMS (m) | V SD / RMS (m) | CRB σ_along at 3 km (m) | inside 3σ along/cross/height | false tracks |"
+  echo "| entry | first/last wholly in view (km), master | first/last tracked (km), master | continuity master 0.3–1/1–2/2–3/3–5 km | continuity remote | smoothed H SD / RMS (m) | V SD / RMS (m) | CRB σ_along at 3 km (m) | inside 3σ along/cross/height | false tracks (of them fused) |"
   echo "|---|---|---|---|---|---|---|---|---|---|"
 } > "$summary.tmp"
 
@@ -86,7 +86,7 @@ for e in "${entries[@]}"; do
     /^continuity by range/ { bands = 1 }
     bands && /^\| master \|/ { split($0, a, "|"); cm = a[3] "/" a[4] "/" a[5] "/" a[6]; fm = a[7]; tm = a[8] }
     bands && /^\| remote \|/ { split($0, a, "|"); cr = a[3] "/" a[4] "/" a[5] "/" a[6] }
-    /^continuity \(worst camera\)/ { ft = $NF }
+    /^continuity \(worst camera\)/ { ft = $0; sub(/.*false tracks /, "", ft); sub(/ of them taken by the fusion\)/, " fused)", ft) }
     END { printf "| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |\n", e, fm, tm, cm, cr, h, v, crb, cov, ft }
   ' "$d/report.txt" >> "$summary.tmp"
 done

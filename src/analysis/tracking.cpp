@@ -69,15 +69,30 @@ TrackingEvaluation EvaluateTracking(const std::vector<io::Track2d>& tracks,
       (correct[i] ? c.correct_detections : c.false_detections)++;
     }
 
-    // Tracks: runs of detections without long gaps; false when most of
-    // their detections are.
-    for (size_t i = 0; i < det.size();) {
+    // Tracks: per hypothesis (Observation2d::track), runs of detections
+    // without long gaps; false when most of their detections are.
+    std::vector<size_t> by_track(det.size());
+    for (size_t i = 0; i < det.size(); ++i) by_track[i] = i;
+    std::stable_sort(by_track.begin(), by_track.end(),
+                     [&](size_t a, size_t b) { return det[a]->track < det[b]->track; });
+    for (size_t i = 0; i < by_track.size();) {
       size_t j = i + 1;
-      while (j < det.size() && det[j]->frame - det[j - 1]->frame <= options.max_gap_frames) ++j;
-      const auto n_false = std::count(correct.begin() + static_cast<std::ptrdiff_t>(i),
-                                      correct.begin() + static_cast<std::ptrdiff_t>(j), false);
+      auto same_run = [&](size_t k) {
+        const auto* a = det[by_track[k - 1]];
+        const auto* b = det[by_track[k]];
+        return a->track == b->track && b->frame - a->frame <= options.max_gap_frames;
+      };
+      while (j < by_track.size() && same_run(j)) ++j;
+      std::ptrdiff_t n_false = 0, n_fused = 0;
+      for (size_t k = i; k < j; ++k) {
+        n_false += correct[by_track[k]] ? 0 : 1;
+        n_fused += det[by_track[k]]->fused == 1 ? 1 : 0;
+      }
       ++c.tracks;
-      if (2 * n_false > static_cast<std::ptrdiff_t>(j - i)) ++c.false_tracks;
+      if (2 * n_false > static_cast<std::ptrdiff_t>(j - i)) {
+        ++c.false_tracks;
+        if (n_fused > 0) ++c.false_fused_tracks;
+      }
       i = j;
     }
 
@@ -121,6 +136,7 @@ TrackingEvaluation EvaluateTracking(const std::vector<io::Track2d>& tracks,
       }
     }
     e.false_tracks += c.false_tracks;
+    e.false_fused_tracks += c.false_fused_tracks;
     e.continuity = std::min(e.continuity, c.continuity());
     e.cameras.push_back(c);
   }
@@ -130,13 +146,16 @@ TrackingEvaluation EvaluateTracking(const std::vector<io::Track2d>& tracks,
 std::string FormatTracking(const TrackingEvaluation& e) {
   std::string s =
       "| camera | trackable frames | tracked | continuity | partly out of view | detections | "
-      "false detections | tracks | false tracks |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+      "false detections | tracks | false tracks | of them fused |\n"
+      "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& c : e.cameras)
-    s += fmt::format("| {} | {} | {} | {:.2f} % | {} | {} | {} | {} | {} |\n", c.camera,
+    s += fmt::format("| {} | {} | {} | {:.2f} % | {} | {} | {} | {} | {} | {} |\n", c.camera,
                      c.trackable_frames, c.tracked_frames, 100 * c.continuity(), c.partial_frames,
-                     c.detections, c.false_detections, c.tracks, c.false_tracks);
-  s += fmt::format("continuity (worst camera) {:.2f} %, false tracks {}\n", 100 * e.continuity,
-                   e.false_tracks);
+                     c.detections, c.false_detections, c.tracks, c.false_tracks,
+                     c.false_fused_tracks);
+  s += fmt::format(
+      "continuity (worst camera) {:.2f} %, false tracks {} ({} of them taken by the fusion)\n",
+      100 * e.continuity, e.false_tracks, e.false_fused_tracks);
   bool ranges = false;
   for (const auto& c : e.cameras) ranges = ranges || c.first_trackable_m >= 0;
   if (!ranges) return s;

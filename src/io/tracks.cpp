@@ -33,6 +33,12 @@ std::optional<DetectionState> ParseState(std::string_view s) {
   return std::nullopt;
 }
 
+// Rows are ordered (and duplicates found) by time; 2-D observations of
+// several hypotheses of one camera may share a stamp, so theirs is (time,
+// hypothesis).
+std::pair<TimeNs, int> SortKey(const TruthSample& s) { return {s.t, 0}; }
+std::pair<TimeNs, int> SortKey(const Observation2d& o) { return {o.t, o.track}; }
+
 // Shared by the readers: sorts by time and turns repeated stamps into
 // diagnostics (the first row with a stamp wins).
 template <typename Row>
@@ -41,13 +47,13 @@ void SortAndDropDuplicates(std::vector<Row>& rows, std::vector<int>& lines, cons
   std::vector<size_t> order(rows.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::stable_sort(order.begin(), order.end(),
-                   [&](size_t a, size_t b) { return rows[a].t < rows[b].t; });
+                   [&](size_t a, size_t b) { return SortKey(rows[a]) < SortKey(rows[b]); });
   std::vector<Row> sorted;
   std::vector<int> sorted_lines;
   sorted.reserve(rows.size());
   for (size_t k = 0; k < order.size(); ++k) {
     const size_t i = order[k];
-    if (!sorted.empty() && rows[i].t == sorted.back().t) {
+    if (!sorted.empty() && SortKey(rows[i]) == SortKey(sorted.back())) {
       rejected.push_back(
           {path, lines[i],
            fmt::format("duplicate time stamp (same as line {})", sorted_lines.back())});
@@ -110,7 +116,8 @@ ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& 
   const int c_utc = csv::Column(header, "utc"), c_frame = csv::Column(header, "frame"),
             c_u = csv::Column(header, "u_px"), c_v = csv::Column(header, "v_px"),
             c_area = csv::Column(header, "area_px"), c_state = csv::Column(header, "state"),
-            c_sigma = csv::Column(header, "sigma_px");
+            c_sigma = csv::Column(header, "sigma_px"), c_track = csv::Column(header, "track"),
+            c_fused = csv::Column(header, "fused");
   const std::array<int, 4> c_box{csv::Column(header, "bbox_x"), csv::Column(header, "bbox_y"),
                                  csv::Column(header, "bbox_w"), csv::Column(header, "bbox_h")};
   const bool has_box = c_box[0] >= 0 && c_box[1] >= 0 && c_box[2] >= 0 && c_box[3] >= 0;
@@ -195,6 +202,23 @@ ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& 
       }
       o.sigma_px = *sigma;
     }
+    // The hypothesis (track) id, and whether the fusion took it as the
+    // departure's; optional, empty = not known.
+    if (c_track >= 0 && c_track < static_cast<int>(row.size()) && !row[c_track].empty()) {
+      const auto id = cells::Number(row, c_track, "track", 0.0, 1e9, "", &error);
+      if (!id || *id != std::floor(*id)) {
+        reject(id ? fmt::format("column 'track': {} is not a whole number", *id) : error);
+        continue;
+      }
+      o.track = static_cast<int>(*id);
+    }
+    if (c_fused >= 0 && c_fused < static_cast<int>(row.size()) && !row[c_fused].empty()) {
+      if (row[c_fused] != "0" && row[c_fused] != "1") {
+        reject(fmt::format("column 'fused': '{}' is not 0 or 1", row[c_fused]));
+        continue;
+      }
+      o.fused = row[c_fused] == "1" ? 1 : 0;
+    }
     rows.push_back(o);
     row_lines.push_back(line_no);
   }
@@ -207,7 +231,7 @@ ReadResult<Track2d> ParseTrack2dCsv(const std::string& text, const std::string& 
 void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
   files::AtomicFile file(path);
   std::ostream& out = file.out();
-  out << "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state,sigma_px\n";
+  out << "utc,frame,u_px,v_px,area_px,bbox_x,bbox_y,bbox_w,bbox_h,state,sigma_px,track,fused\n";
   for (const auto& o : track.obs) {
     out << fmt::format("{},{},{:.4f},{:.4f},{:.1f},", FormatUtc(o.t, track.base), o.frame, o.px.x(),
                        o.px.y(), o.area_px);
@@ -217,6 +241,10 @@ void WriteTrack2dCsv(const std::string& path, const Track2d& track) {
       out << fmt::format("{},{},{},{},", o.bbox.x, o.bbox.y, o.bbox.width, o.bbox.height);
     out << StateName(o.state) << ",";
     if (o.sigma_px > 0) out << fmt::format("{:.4f}", o.sigma_px);
+    out << ",";
+    if (o.track >= 0) out << o.track;
+    out << ",";
+    if (o.fused >= 0) out << o.fused;
     out << "\n";
   }
   file.Commit();

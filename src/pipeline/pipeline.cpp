@@ -39,6 +39,7 @@ std::string PipelineOptions::Validate() const {
   if (output_queue_capacity == 0) return "output_queue_capacity must be at least 1";
   if (!(pixel_sigma_px > 0)) return "pixel_sigma_px must be > 0";
   if (max_merge_wait.count() < 0) return "max_merge_wait must be >= 0";
+  if (const auto why = association.Validate(); !why.empty()) return "association: " + why;
   return fusion.Validate();
 }
 
@@ -54,7 +55,7 @@ struct Pipeline::Impl {
   // atomics are also read by progress().
   struct Camera {
     CameraStream stream;
-    std::unique_ptr<track::Tracker> tracker;
+    std::unique_ptr<track::MultiTracker> tracker;
     std::unique_ptr<BoundedQueue<video::Frame>> frames;
     std::unique_ptr<BoundedQueue<io::Observation2d>> observations;
     std::atomic<std::int64_t> frames_read{0};
@@ -71,6 +72,7 @@ struct Pipeline::Impl {
   std::vector<std::unique_ptr<Camera>> cams;
   std::unique_ptr<BoundedQueue<OutputItem>> output;
   std::unique_ptr<fusion::StereoFilter> filter;
+  std::unique_ptr<fusion::HypothesisSelector> selector;
   std::vector<std::thread> threads;
   std::atomic<bool> stop{false};
   std::atomic<std::int64_t> states{0};
@@ -114,9 +116,9 @@ struct Pipeline::Impl {
       if (failed) continue;  // drain, so the source never blocks on us
       try {
         const auto t0 = Clock::now();
-        auto obs = c.tracker->Process(*frame);
+        auto released = c.tracker->Process(*frame);
         c.tracker_busy_s += SecondsSince(t0);
-        if (obs) c.observations->Push(std::move(*obs));
+        for (auto& obs : released) c.observations->Push(std::move(obs));
       } catch (const std::exception& e) {
         c.tracker_error = e.what();
         spdlog::error("{}: {}", c.stream.name, e.what());
@@ -124,6 +126,8 @@ struct Pipeline::Impl {
         c.stop_source.store(true);
       }
     }
+    // What was measured before an error is still delivered.
+    for (auto& obs : c.tracker->Flush()) c.observations->Push(std::move(obs));
     c.observations->Close();
   }
 
@@ -183,8 +187,11 @@ struct Pipeline::Impl {
           m.px = obs.px;
           m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
           m.frame = obs.frame;
+          // Only the hypothesis the selector takes for the departure.
+          const bool take = !selector || obs.track < 0 || selector->Offer(obs.track, m);
+          obs.fused = take ? 1 : 0;
           const std::size_t before = filter->Filtered().size();
-          const auto outcome = filter->Add(m);
+          const auto outcome = take ? filter->Add(m) : fusion::Outcome::kGated;
           // A new state: an accepted update, an initialisation, or a reset
           // that started a new segment at once.
           if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised ||
@@ -230,7 +237,7 @@ Pipeline::Pipeline(std::vector<CameraStream> streams, const PipelineOptions& opt
     if (!s.source) throw ConfigError(fmt::format("pipeline: camera '{}' has no source", s.name));
     if (!s.camera) throw ConfigError(fmt::format("pipeline: camera '{}' has no model", s.name));
     auto c = std::make_unique<Impl::Camera>();
-    c->tracker = std::make_unique<track::Tracker>(s.source->size(), s.tracker);
+    c->tracker = std::make_unique<track::MultiTracker>(s.source->size(), s.tracker);
     c->frames = std::make_unique<BoundedQueue<video::Frame>>(options.frame_queue_capacity,
                                                              options.frame_policy);
     c->observations = std::make_unique<BoundedQueue<io::Observation2d>>(
@@ -246,6 +253,8 @@ Pipeline::Pipeline(std::vector<CameraStream> streams, const PipelineOptions& opt
   impl_->output = std::make_unique<BoundedQueue<OutputItem>>(options.output_queue_capacity,
                                                              OverflowPolicy::kBlock);
   impl_->filter = std::make_unique<fusion::StereoFilter>(cameras, names, options.fusion);
+  if (cameras.size() >= 2)
+    impl_->selector = std::make_unique<fusion::HypothesisSelector>(cameras, options.association);
 }
 
 Pipeline::~Pipeline() {
@@ -304,6 +313,7 @@ PipelineResult Pipeline::Wait() {
     }
   }
   r.fusion_stats = im.filter->stats();
+  if (im.selector) r.association_stats = im.selector->stats();
   r.output_queue = im.output->counters();
   r.fusion_busy_s = im.fusion_busy_s;
   r.wall_s = SecondsSince(im.t_start);

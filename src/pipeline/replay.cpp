@@ -175,6 +175,11 @@ std::string FormatReplaySummary(const ReplayResult& r) {
       f.measurements, f.accepted, f.gated, f.resets, f.one_camera_restarts, f.segments,
       p.filtered.size(), p.smoothed.size(), p.fusion_busy_s,
       p.fusion_error.empty() ? "" : "; ERROR " + p.fusion_error);
+  const auto& a = p.association_stats;
+  s += fmt::format(
+      "association: {} detections offered, {} taken as the departure's, {} of other objects "
+      "held back; {} selections ({} replacing a wrong one)\n",
+      a.offered, a.passed, a.held, a.selections, a.switches);
   s += fmt::format("raw triangulation: {} rows, {} points, {} monocular, {} inconsistent\n",
                    r.raw.summary.rows, r.raw.summary.points, r.raw.summary.monocular,
                    r.raw.summary.inconsistent);

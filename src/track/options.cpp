@@ -234,6 +234,7 @@ std::optional<Problem> Check(const TrackerOptions& o) {
   c.Real("end_area_px", o.end_area_px, 0, o.max_area_px, "px (to max_area_px)");
   c.Int("end_frames", o.end_frames, 1, 100000, "detections");
   c.Int("max_tentatives", o.max_tentatives, 1, 1000, "hypotheses");
+  c.Int("max_tracks", o.max_tracks, 1, 8, "tracks");
   c.Int("illumination_grid_step_px", o.illumination_grid_step_px, 1, kMaxSidePx, "px");
   c.Real("illumination_jump_gray", o.illumination_jump_gray, 0, 255, "grey levels", true);
   c.Real("max_changed_fraction", o.max_changed_fraction, 0, 1, "", true);
@@ -307,6 +308,7 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
   r.Number("end_area_px", o.end_area_px);
   r.Int("end_frames", o.end_frames);
   r.Int("max_tentatives", o.max_tentatives);
+  r.Int("max_tracks", o.max_tracks);
   r.Int("illumination_grid_step_px", o.illumination_grid_step_px);
   r.Number("illumination_jump_gray", o.illumination_jump_gray);
   r.Bool("illumination_compensation", o.illumination_compensation);

@@ -114,6 +114,10 @@ struct Tracker::Impl {
   std::int64_t last_silhouette_frame = 0;
 
   std::vector<Tentative> tentatives;
+  // Boxes of other hypotheses' tracks (Tracker::SetExclusions): candidates
+  // whose centroid lies inside one are not this tracker's to start.
+  std::vector<io::PixelBox> exclusions;
+  bool acquiring = true;  // Tracker::SetAcquiring
   // Hypotheses started from the background model's silhouettes (stamped at
   // their frame's time, not at a pair's midpoint).
   std::vector<Tentative> sil_tentatives;
@@ -156,6 +160,24 @@ struct Tracker::Impl {
           "tracker: frame {} has UTC stamp {} ns, not after frame {}'s {} ns: stamps must increase",
           f.index, f.utc, last_index, last_utc));
     }
+  }
+
+  bool Excluded(const Eigen::Vector2d& px) const {
+    return std::any_of(exclusions.begin(), exclusions.end(), [&](const io::PixelBox& b) {
+      return px.x() >= b.x && px.x() < b.x + b.width && px.y() >= b.y && px.y() < b.y + b.height;
+    });
+  }
+
+  // The box of the track's latest measurement (its silhouette when that is
+  // recent, else its difference blob) centred on the filter's position.
+  std::optional<io::PixelBox> TrackBox() const {
+    if (!tracking) return std::nullopt;
+    const bool sil = !last_silhouette.empty() && last_index - last_silhouette_frame <= k;
+    const io::PixelBox& b = sil ? last_silhouette : last_blob.bbox;
+    const Eigen::Vector2d p = kf.position_px();
+    const int w = std::max(b.width, 1), h = std::max(b.height, 1);
+    return io::PixelBox{static_cast<int>(std::lround(p.x() - 0.5 * w)),
+                        static_cast<int>(std::lround(p.y() - 0.5 * h)), w, h};
   }
 
   // Seconds per frame index step, from the stamps in the history.
@@ -438,11 +460,12 @@ struct Tracker::Impl {
 
   // Decimates the frame, finds its foreground against the model (after
   // removing the frame-wide offset) and blends the rest into the model.
-  // While tracking only every 4th frame is used (the model is not needed
-  // then, only kept fresh), and the track's window is never blended in.
+  // While tracking (or not acquiring) only every 4th frame is used (the
+  // model is not needed then, only kept fresh), and the track's window is
+  // never blended in.
   void UpdateBackground(const Past& cur) {
     if (!opts.background || !opts.silhouette) return;
-    if (tracking && cur.index % 4 != 0) return;
+    if ((tracking || !acquiring) && cur.index % 4 != 0) return;
     const int s = BackgroundScale();
     const cv::Size small(image.width / s, image.height / s);
     cv::resize(cur.plane(cv::Rect(0, 0, small.width * s, small.height * s)), bg_small, small, 0, 0,
@@ -714,6 +737,7 @@ struct Tracker::Impl {
     const bool jumped = std::abs(jump_gray) > opts.illumination_jump_gray;
     const double offset_gray = opts.illumination_compensation ? jump_gray : 0.0;
     if (tracking) return Track(cur, old, t, jumped, offset_gray);
+    if (!acquiring) return std::nullopt;
     return Acquire(cur, old, t, jumped, offset_gray);
   }
 
@@ -793,9 +817,9 @@ struct Tracker::Impl {
     area_smoothed_px = area_smoothed_px <= 0
                            ? blob.area_px
                            : area_smoothed_px + kAreaSmoothing * (blob.area_px - area_smoothed_px);
-    misses = coast_run = 0;
     ++stats.detections;
     const io::Observation2d obs = Detection(cur, t, blob, &pred);
+    misses = coast_run = 0;
     small_run = blob.area_px < opts.end_area_px ? small_run + 1 : 0;
     if (small_run >= opts.end_frames) {
       Drop();  // the aircraft faded below what the difference can follow
@@ -910,7 +934,9 @@ struct Tracker::Impl {
     // removes the frame-wide offset itself), at the newer frame's time.
     if (BackgroundReady()) {
       std::vector<const Blob*> sil;
-      for (const Blob& b : SilhouetteCandidates(cur)) sil.push_back(&b);
+      for (const Blob& b : SilhouetteCandidates(cur)) {
+        if (!Excluded(b.px)) sil.push_back(&b);
+      }
       const int confirmed = Associate(sil_tentatives, sil, cur.utc, period_s);
       if (confirmed >= 0) {
         const Tentative tent = sil_tentatives[static_cast<std::size_t>(confirmed)];
@@ -948,7 +974,7 @@ struct Tracker::Impl {
     std::vector<const Blob*> candidates;
     for (const Blob& b : res.blobs) {
       if (b.area_px >= opts.acquire_min_area_px && b.area_px <= opts.max_area_px &&
-          !CutByEdge(b.bbox)) {
+          !CutByEdge(b.bbox) && !Excluded(b.px)) {
         candidates.push_back(&b);
       } else {
         ++stats.rejected_candidates;
@@ -992,6 +1018,24 @@ std::optional<io::Observation2d> Tracker::Process(const video::Frame& frame) {
 }
 const TrackerStats& Tracker::stats() const { return impl_->stats; }
 bool Tracker::tracking() const { return impl_->tracking; }
+std::optional<io::PixelBox> Tracker::track_box() const { return impl_->TrackBox(); }
+std::optional<Eigen::Vector2d> Tracker::track_velocity_px_s() const {
+  if (!impl_->tracking) return std::nullopt;
+  return impl_->kf.velocity_px_s();
+}
+void Tracker::SetExclusions(std::vector<io::PixelBox> boxes) {
+  impl_->exclusions = std::move(boxes);
+}
+void Tracker::SetAcquiring(bool on) {
+  if (!on) {
+    impl_->tentatives.clear();
+    impl_->sil_tentatives.clear();
+  }
+  impl_->acquiring = on;
+}
+void Tracker::DropTrack() {
+  if (impl_->tracking) impl_->Drop();
+}
 int Tracker::frame_gap() const { return impl_->k; }
 const TrackerOptions& Tracker::options() const { return impl_->opts; }
 

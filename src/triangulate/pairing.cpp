@@ -24,7 +24,9 @@ std::vector<Detection> UsableDetections(const io::Track2d& track, const PairingO
   for (const io::Observation2d& o : track.obs) {
     const bool usable = o.state == io::DetectionState::kDetected ||
                         (o.state == io::DetectionState::kCoasting && opts.use_coasting);
-    if (!usable || !o.px.allFinite()) {
+    // fused == 0: another object the camera's tracker followed beside the
+    // one the fusion took as the departure.
+    if (!usable || !o.px.allFinite() || o.fused == 0) {
       ++ignored;
       continue;
     }

@@ -61,6 +61,9 @@ struct CameraTracking {
   int false_detections = 0;
   int tracks = 0;
   int false_tracks = 0;
+  // Of those, the false ones whose detections the fusion took as the
+  // departure's (Observation2d::fused): the harm a false track did.
+  int false_fused_tracks = 0;
   // Per range band (kRangeBandEdgesM), of the trackable frames with a range.
   int band_trackable[kRangeBands] = {0, 0, 0, 0};
   int band_tracked[kRangeBands] = {0, 0, 0, 0};
@@ -81,6 +84,7 @@ struct TrackingEvaluation {
   std::vector<CameraTracking> cameras;
   double continuity = 0.0;  // the worst camera's
   int false_tracks = 0;     // over all cameras
+  int false_fused_tracks = 0;
 };
 
 // Tracks and truths are matched by camera name; a track without truth is an

@@ -32,6 +32,12 @@ struct Observation2d {
   PixelBox bbox;             // blob bounding box (empty when not known)
   DetectionState state = DetectionState::kDetected;
   double sigma_px = 0.0;  // measured one-sigma centroid noise, pixels, 0 = unknown
+  // The camera's hypothesis (track) this belongs to: a camera's tracker may
+  // follow several objects at once (track::MultiTracker); -1 = not known.
+  int track = -1;
+  // 1: the stereo fusion took it as the departing aircraft's; 0: it did
+  // not (another hypothesis was selected); -1: not known.
+  int fused = -1;
 };
 
 struct Track2d {

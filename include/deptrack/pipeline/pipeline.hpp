@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "deptrack/camera/camera.hpp"
+#include "deptrack/fusion/association.hpp"
 #include "deptrack/fusion/filter.hpp"
 #include "deptrack/io/tracks.hpp"
 #include "deptrack/pipeline/queue.hpp"
@@ -70,6 +71,9 @@ struct PipelineOptions {
   // a pixel would not.
   double pixel_sigma_px = 0.5;
   fusion::FilterOptions fusion;
+  // Which of each camera's tracks (Observation2d::track) is the departure:
+  // only those hypotheses' detections reach the filter.
+  fusion::AssociationOptions association;
   std::string Validate() const;  // empty when valid, else names the field
 };
 
@@ -91,6 +95,7 @@ struct PipelineResult {
   std::vector<fusion::FusedState> filtered;
   std::vector<fusion::FusedState> smoothed;
   fusion::FilterStats fusion_stats;
+  fusion::AssociationStats association_stats;
   std::vector<CameraReport> cameras;
   QueueCounters output_queue;
   double fusion_busy_s = 0.0;

@@ -181,6 +181,10 @@ struct TrackerOptions {
   double end_area_px = 4.0;  // the track ends when the blob stays below this area ...
   int end_frames = 5;        // ... for this many consecutive detections
   int max_tentatives = 8;    // unconfirmed hypotheses kept during acquisition
+  // Confirmed tracks followed at once (MultiTracker): a bird, a landing
+  // aircraft or a shaking pole holds one while another is free to find the
+  // departure; the stereo fusion decides which one that is.
+  int max_tracks = 3;
 
   // --- Illumination changes --------------------------------------------------
   // The frame mean is measured on a sparse grid (every step-th pixel of every
@@ -393,6 +397,56 @@ class Tracker {
   bool tracking() const;
   int frame_gap() const;  // the k the next frame will be differenced with
   const TrackerOptions& options() const;
+
+  // For MultiTracker. The box of the running track's latest measurement at
+  // its current position (nullopt when not tracking).
+  std::optional<io::PixelBox> track_box() const;
+  // The running track's filtered velocity, px/s (nullopt when not tracking).
+  std::optional<Eigen::Vector2d> track_velocity_px_s() const;
+  // Candidates whose centroid lies inside one of these boxes start no
+  // hypothesis here (another tracker follows what is there).
+  void SetExclusions(std::vector<io::PixelBox> boxes);
+  // Off: while not tracking, frames only keep the history and the
+  // background model fresh; no acquisition (hypotheses are cleared).
+  void SetAcquiring(bool on);
+  // Ends the running track (another tracker follows the same target).
+  void DropTrack();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Several objects per camera: up to TrackerOptions::max_tracks Trackers, each
+// following one. The lowest-numbered idle tracker acquires, away from the
+// boxes the others track, so a bird, a landing aircraft on the parallel
+// runway or a pole that camera shake moves cannot keep the departure from
+// being found; the stereo fusion decides which of them is the departure
+// (fusion/association.hpp). Two tracks that keep following the same object
+// (each centre inside the other's box, at one velocity, for
+// kDuplicateFrames frames) are merged: the younger ends. Objects that cross
+// move at different velocities and keep their tracks. Each observation carries its track's id
+// (Observation2d::track; ids count up from 0 per camera). Its observations come out in time order:
+// a silhouette is stamped at its frame, a difference blob at the midpoint of the pair it comes
+// from, so they are held until no track can produce an earlier stamp. Not thread-safe; frames as
+// for Tracker.
+class MultiTracker {
+ public:
+  // Throws ConfigError on invalid options or image size.
+  MultiTracker(camera::ImageSize image, const TrackerOptions& opts);
+  ~MultiTracker();
+  MultiTracker(MultiTracker&&) noexcept;
+  MultiTracker& operator=(MultiTracker&&) noexcept;
+
+  // The observations this frame releases, in time order. Errors as
+  // Tracker::Process.
+  std::vector<io::Observation2d> Process(const video::Frame& frame);
+  // What is still held (at the end of the stream), in time order.
+  std::vector<io::Observation2d> Flush();
+
+  TrackerStats stats() const;  // summed over the trackers; frames counted once
+  int tracking() const;        // tracks running now
+  static constexpr int kDuplicateFrames = 5;
 
  private:
   struct Impl;

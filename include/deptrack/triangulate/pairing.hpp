@@ -22,7 +22,9 @@
 //
 // Detections with state kNone are ignored (they neither make an instant nor
 // serve as interpolation brackets); kCoasting ones are used unless
-// use_coasting is false.
+// use_coasting is false. So are those the fusion did not take as the
+// departure's (Observation2d::fused == 0: another object the camera
+// followed).
 //
 // Pure function of its inputs; thread-compatible value types.
 
