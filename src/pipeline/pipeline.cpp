@@ -188,7 +188,7 @@ struct Pipeline::Impl {
           m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
           m.frame = obs.frame;
           // Only the hypothesis the selector takes for the departure.
-          const bool take = !selector || obs.track < 0 || selector->Offer(obs.track, m);
+          const bool take = !selector || selector->Offer(obs.track, m);
           obs.fused = take ? 1 : 0;
           const std::size_t before = filter->Filtered().size();
           const auto outcome = take ? filter->Add(m) : fusion::Outcome::kGated;

@@ -13,10 +13,6 @@ io::PixelBox Grown(const io::PixelBox& b, int by) {
   return {b.x - by, b.y - by, b.width + 2 * by, b.height + 2 * by};
 }
 
-bool Inside(const Eigen::Vector2d& p, const io::PixelBox& b) {
-  return p.x() >= b.x && p.x() < b.x + b.width && p.y() >= b.y && p.y() < b.y + b.height;
-}
-
 Eigen::Vector2d Centre(const io::PixelBox& b) {
   return {b.x + 0.5 * b.width, b.y + 0.5 * b.height};
 }
@@ -62,7 +58,7 @@ struct MultiTracker::Impl {
     const auto ba = a.tracker.track_box(), bb = b.tracker.track_box();
     const auto va = a.tracker.track_velocity_px_s(), vb = b.tracker.track_velocity_px_s();
     if (!ba || !bb || !va || !vb) return false;
-    if (!Inside(Centre(*ba), *bb) || !Inside(Centre(*bb), *ba)) return false;
+    if (!bb->Contains(Centre(*ba)) || !ba->Contains(Centre(*bb))) return false;
     const double tolerance = std::max(0.3 / period_s, 0.2 * std::max(va->norm(), vb->norm()));
     return (*va - *vb).norm() <= tolerance;
   }

@@ -163,9 +163,8 @@ struct Tracker::Impl {
   }
 
   bool Excluded(const Eigen::Vector2d& px) const {
-    return std::any_of(exclusions.begin(), exclusions.end(), [&](const io::PixelBox& b) {
-      return px.x() >= b.x && px.x() < b.x + b.width && px.y() >= b.y && px.y() < b.y + b.height;
-    });
+    return std::any_of(exclusions.begin(), exclusions.end(),
+                       [&](const io::PixelBox& b) { return b.Contains(px); });
   }
 
   // The box of the track's latest measurement (its silhouette when that is
@@ -817,9 +816,9 @@ struct Tracker::Impl {
     area_smoothed_px = area_smoothed_px <= 0
                            ? blob.area_px
                            : area_smoothed_px + kAreaSmoothing * (blob.area_px - area_smoothed_px);
+    misses = coast_run = 0;
     ++stats.detections;
     const io::Observation2d obs = Detection(cur, t, blob, &pred);
-    misses = coast_run = 0;
     small_run = blob.area_px < opts.end_area_px ? small_run + 1 : 0;
     if (small_run >= opts.end_frames) {
       Drop();  // the aircraft faded below what the difference can follow

@@ -21,6 +21,10 @@ enum class DetectionState { kDetected, kCoasting, kNone };
 struct PixelBox {
   int x = 0, y = 0, width = 0, height = 0;
   bool empty() const { return width <= 0 || height <= 0; }
+  // Whether a point (pixel centres at whole coordinates) lies inside.
+  bool Contains(const Eigen::Vector2d& p) const {
+    return p.x() >= x && p.x() < x + width && p.y() >= y && p.y() < y + height;
+  }
 };
 
 // One camera's measurement at one instant.
