@@ -65,7 +65,8 @@ struct Scene {
   // Camera `cam` reports `path` (within its image) as hypothesis `id`,
   // between `from` and `until`; returns the number of measurements.
   int See(int cam, int id, const std::string& target, const std::vector<sim::StateEnu>& path,
-          TimeNs from = 0, TimeNs until = std::numeric_limits<TimeNs>::max()) {
+          TimeNs from = 0, TimeNs until = std::numeric_limits<TimeNs>::max(),
+          double area_px = 0.0) {
     sim::ObservationOptions o;
     o.rate_hz = cam == kMaster ? 15.0 : 25.0;
     o.phase = cam == kMaster ? 0 : 11'000'000;
@@ -77,7 +78,7 @@ struct Scene {
     int n = 0;
     for (const io::Observation2d& obs : track.obs) {
       if (obs.t < from || obs.t >= until) continue;
-      shots.push_back({id, target, {obs.t, cam, obs.px, kSigmaPx, obs.frame}});
+      shots.push_back({id, target, {obs.t, cam, obs.px, kSigmaPx, obs.frame, area_px}});
       ++n;
     }
     return n;
@@ -297,6 +298,87 @@ TEST(Association, AWrongEarlyChoiceIsReplaced) {
   EXPECT_EQ(sel.stats().switches, 1);
 }
 
+// The departure's fin: 25 m behind the reference point along the velocity
+// and 8 m above it, plus `shift_enu` (a second, separate object).
+std::vector<sim::StateEnu> Fin(const Scene& sc, const Eigen::Vector3d& shift_enu = {0, 0, 0}) {
+  return Path([&](double s) {
+    const sim::StateEnu x = sim::InterpolateState(sc.departure, At(s));
+    const Eigen::Vector3d back =
+        x.v_enu_mps.norm() > 1.0 ? x.v_enu_mps.normalized() : Eigen::Vector3d(0, 0, 0);
+    return Eigen::Vector3d(x.p_enu_m - 25.0 * back + Eigen::Vector3d(0, 0, 8.0) + shift_enu);
+  });
+}
+
+// Both cameras follow the fin (`part_area_px`) from the first frame and the
+// whole aircraft (`whole_area_px`, path `whole`) only from 2 s later, as
+// when the body enters the view cut by the image edge and its centroid is
+// not yet of one point in both images.
+struct PartThenWhole {
+  TimeNs part_selected = 0, whole_selected = 0, whole_seen = 0;
+  HypothesisSelector sel;
+};
+PartThenWhole RunPartThenWhole(Scene& sc, const std::vector<sim::StateEnu>& whole,
+                               double part_area_px, double whole_area_px) {
+  const auto fin = Fin(sc);
+  sc.See(kMaster, 1, "fin", fin, 0, std::numeric_limits<TimeNs>::max(), part_area_px);
+  sc.See(kRemote, 1, "fin", fin, 0, std::numeric_limits<TimeNs>::max(), part_area_px);
+  const TimeNs first =
+      std::min_element(sc.shots.begin(), sc.shots.end(), [](const Shot& a, const Shot& b) {
+        return a.m.t < b.m.t;
+      })->m.t;
+  PartThenWhole r{0, 0, first + FromSeconds(2.0),
+                  HypothesisSelector(sc.ptrs(), AssociationOptions{})};
+  sc.See(kMaster, 2, "whole", whole, r.whole_seen, std::numeric_limits<TimeNs>::max(),
+         whole_area_px);
+  sc.See(kRemote, 2, "whole", whole, r.whole_seen, std::numeric_limits<TimeNs>::max(),
+         whole_area_px);
+  Replay(r.sel, sc.shots, [&](const Shot& s, const HypothesisSelector& h) {
+    if (r.part_selected == 0 && h.selected(kMaster) == 1 && h.selected(kRemote) == 1)
+      r.part_selected = s.m.t;
+    if (r.whole_selected == 0 && h.selected(kMaster) == 2 && h.selected(kRemote) == 2)
+      r.whole_selected = s.m.t;
+  });
+  return r;
+}
+
+TEST(Association, TheWholeAircraftReplacesAPartOfItSelectedFirst) {
+  Scene sc;
+  const PartThenWhole r = RunPartThenWhole(sc, sc.departure, 150.0, 4000.0);
+  ASSERT_GT(r.part_selected, 0);
+  ASSERT_GT(r.whole_selected, r.part_selected);
+  // Soon after the whole's pair qualifies.
+  EXPECT_LT(ToSeconds(r.whole_selected - r.whole_seen), 1.5);
+  EXPECT_EQ(r.sel.stats().wholes, 1);
+  EXPECT_EQ(r.sel.stats().switches, 0);
+  EXPECT_EQ(r.sel.stats().selections, 4);
+  // The stamp from which the pipeline drops the part's states.
+  EXPECT_EQ(r.sel.part_selected_since(), r.part_selected);
+  EXPECT_EQ(r.sel.selected(kMaster), 2);
+  EXPECT_EQ(r.sel.selected(kRemote), 2);
+}
+
+TEST(Association, APartStaysSelectedAgainstADetectionNotLargerOrNotMovingWithIt) {
+  {
+    // About the fin's size: nothing tells which is the aircraft's whole.
+    Scene sc;
+    const PartThenWhole r = RunPartThenWhole(sc, sc.departure, 150.0, 200.0);
+    EXPECT_GT(r.part_selected, 0);
+    EXPECT_EQ(r.whole_selected, 0);
+    EXPECT_EQ(r.sel.stats().wholes, 0);
+  }
+  {
+    // Larger and at the departure's velocity, but 300 m to the side: another
+    // object, not the fin's aircraft.
+    Scene sc;
+    const PartThenWhole r =
+        RunPartThenWhole(sc, Fin(sc, 300.0 * sc.site.Runway().right_unit_enu()), 150.0, 4000.0);
+    EXPECT_GT(r.part_selected, 0);
+    EXPECT_EQ(r.whole_selected, 0);
+    EXPECT_EQ(r.sel.stats().wholes, 0);
+    EXPECT_EQ(r.sel.selected(kMaster), 1);
+  }
+}
+
 TEST(Association, RejectsBadInputAndOptions) {
   Scene sc;
   HypothesisSelector sel(sc.ptrs(), AssociationOptions{});
@@ -328,6 +410,12 @@ TEST(Association, RejectsBadInputAndOptions) {
   expect_input(bad, "sigma_px");
   bad.sigma_px = std::nan("");
   expect_input(bad, "sigma_px");
+  bad = m;
+  bad.t += 1'000'000;
+  bad.area_px = -1;
+  expect_input(bad, "area_px");
+  bad.area_px = std::nan("");
+  expect_input(bad, "area_px");
   expect_input(m, "not later than its previous");
   EXPECT_EQ(sel.stats().offered, 1);
   // Another hypothesis, or another camera, may have an earlier stamp.
@@ -371,6 +459,12 @@ TEST(Association, RejectsBadInputAndOptions) {
   o = {};
   o.history_s = 0.1;
   expect_config(o, "history_s");
+  o = {};
+  o.max_part_distance_m = 0;
+  expect_config(o, "max_part_distance_m");
+  o = {};
+  o.min_whole_area_ratio = 0.9;
+  expect_config(o, "min_whole_area_ratio");
   EXPECT_TRUE(AssociationOptions{}.Validate().empty());
   EXPECT_THROW(HypothesisSelector({sc.ptrs()[0]}, AssociationOptions{}), ConfigError);
   EXPECT_THROW(HypothesisSelector({sc.ptrs()[0], nullptr}, AssociationOptions{}), ConfigError);

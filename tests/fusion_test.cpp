@@ -344,6 +344,46 @@ TEST(Fusion, ResetsAndReinitialisesAfterAGapOrALostTrack) {
   EXPECT_LT((smoothed.back().p_enu_m - run.Truth(smoothed.back().t)).norm(), 10.0);
 }
 
+TEST(Fusion, ARestartDropsTheStatesOfAReplacedTargetAndStartsAgainFromTheNextMeasurements) {
+  const KokcRun& run = SharedRun();
+  const std::vector<PixelMeasurement> m = run.Measurements();
+  ASSERT_GT(m.size(), 400u);
+  StereoFilter f(run.ptrs(), run.names, FilterOptions{});
+  for (std::size_t k = 0; k < 200; ++k) f.Add(m[k]);
+  const std::size_t before = f.Filtered().size();
+  ASSERT_GT(before, 100u);
+  EXPECT_EQ(f.Filtered().back().segment, 0);
+
+  // Drop the states from measurement 150's stamp on: the others stay as they were.
+  const TimeNs from = m[150].t;
+  const std::vector<FusedState> kept(f.Filtered().begin(), f.Filtered().end());
+  const std::size_t dropped = f.Restart(from);
+  EXPECT_GT(dropped, 0u);
+  EXPECT_EQ(f.Filtered().size(), before - dropped);
+  EXPECT_EQ(f.stats().discarded, static_cast<std::int64_t>(dropped));
+  for (const FusedState& s : f.Filtered()) EXPECT_LT(s.t, from);
+  EXPECT_EQ(f.Filtered().back().p_enu_m, kept[f.Filtered().size() - 1].p_enu_m);
+  EXPECT_FALSE(f.Current().has_value());
+
+  // The next segment starts from the measurements after the restart only.
+  for (std::size_t k = 200; k < 260; ++k) f.Add(m[k]);
+  ASSERT_TRUE(f.Current().has_value());
+  EXPECT_EQ(f.Current()->segment, 1);
+  EXPECT_GT(f.Filtered()[before - dropped].t, m[199].t);
+  EXPECT_EQ(f.Smoothed().size(), f.Filtered().size());
+
+  // A segment dropped whole leaves no gap in the segment numbers.
+  f.Restart(m[200].t);
+  for (std::size_t k = 260; k < 320; ++k) f.Add(m[k]);
+  ASSERT_TRUE(f.Current().has_value());
+  EXPECT_EQ(f.Current()->segment, 1);
+  EXPECT_LT((f.Current()->p_enu_m - run.Truth(f.Current()->t)).norm(), 10.0);
+  // Without a stamp nothing is dropped.
+  const std::size_t n = f.Filtered().size();
+  EXPECT_EQ(f.Restart(), 0u);
+  EXPECT_EQ(f.Filtered().size(), n);
+}
+
 TEST(Fusion, RejectsBadInputAndOptions) {
   const KokcRun& run = SharedRun();
   StereoFilter f(run.ptrs(), run.names, FilterOptions{});

@@ -52,6 +52,10 @@ std::string AssociationOptions::Validate() const {
     return fmt::format("max_descent_mps must be >= 0 m/s (is {})", max_descent_mps);
   if (!Positive(min_motion_span_s))
     return fmt::format("min_motion_span_s must be > 0 s (is {})", min_motion_span_s);
+  if (!Positive(max_part_distance_m))
+    return fmt::format("max_part_distance_m must be > 0 m (is {})", max_part_distance_m);
+  if (!(min_whole_area_ratio >= 1.0 && std::isfinite(min_whole_area_ratio)))
+    return fmt::format("min_whole_area_ratio must be >= 1 (is {})", min_whole_area_ratio);
   if (!(forget_s > 0.0 && forget_s <= kMaxHorizonS))
     return fmt::format("forget_s must be in (0, {}] s (is {})", kMaxHorizonS, forget_s);
   if (!(history_s >= min_motion_span_s && history_s >= max_pair_dt_s && history_s <= kMaxHorizonS))
@@ -74,6 +78,7 @@ HypothesisSelector::HypothesisSelector(std::vector<const camera::Camera*> camera
       throw ConfigError(fmt::format("hypothesis selector: camera {} is null", i));
   }
   selected_.resize(cameras_.size());
+  selected_at_.resize(cameras_.size(), 0);
 }
 
 std::optional<int> HypothesisSelector::selected(int camera) const {
@@ -94,6 +99,10 @@ bool HypothesisSelector::Offer(int hypothesis, const PixelMeasurement& m) {
     throw InputError(fmt::format(
         "hypothesis selector: camera {} hypothesis {} at frame {} has sigma_px {} (must be > 0)",
         m.camera, hypothesis, m.frame, m.sigma_px));
+  if (!(m.area_px >= 0.0 && std::isfinite(m.area_px)))
+    throw InputError(fmt::format(
+        "hypothesis selector: camera {} hypothesis {} at frame {} has area_px {} (must be >= 0)",
+        m.camera, hypothesis, m.frame, m.area_px));
   const Key key{m.camera, hypothesis};
   if (const auto it = hypotheses_.find(key); it != hypotheses_.end() && it->second.back().t >= m.t)
     throw InputError(fmt::format(
@@ -105,7 +114,7 @@ bool HypothesisSelector::Offer(int hypothesis, const PixelMeasurement& m) {
   any_ = true;
   ++stats_.offered;
   Forget();
-  hypotheses_[key].push_back({m.t, m.px, m.sigma_px});
+  hypotheses_[key].push_back({m.t, m.px, m.sigma_px, m.area_px});
 
   std::vector<PairKey> touched;
   for (const auto& [other, samples] : hypotheses_) {
@@ -117,7 +126,18 @@ bool HypothesisSelector::Offer(int hypothesis, const PixelMeasurement& m) {
   std::stable_sort(touched.begin(), touched.end(), [&](const PairKey& x, const PairKey& y) {
     return CountConsistent(pairs_.at(x)) > CountConsistent(pairs_.at(y));
   });
-  for (const PairKey& p : touched) Select(p);
+  for (const PairKey& p : touched) {
+    if (IsWholeOfSelection(p)) {
+      part_since_ = std::min(selected_at_[static_cast<std::size_t>(p.first.camera)],
+                             selected_at_[static_cast<std::size_t>(p.second.camera)]);
+      for (const Key& k : {p.first, p.second}) {
+        if (selected_[static_cast<std::size_t>(k.camera)] != k.id) SetSelection(k);
+      }
+      ++stats_.wholes;
+    } else {
+      Select(p);
+    }
+  }
 
   const bool pass = selected_[static_cast<std::size_t>(key.camera)] == key.id;
   ++(pass ? stats_.passed : stats_.held);
@@ -167,7 +187,8 @@ bool HypothesisSelector::EvaluateAgainst(const Key& a, const Key& b) {
     const Sample& lo = *(hi - 1);
     if (t - lo.t > max_dt || hi->t - t > max_dt) return std::nullopt;
     const double w = static_cast<double>(t - lo.t) / static_cast<double>(hi->t - lo.t);
-    return Sample{t, (1.0 - w) * lo.px + w * hi->px, std::max(lo.sigma_px, hi->sigma_px)};
+    return Sample{t, (1.0 - w) * lo.px + w * hi->px, std::max(lo.sigma_px, hi->sigma_px),
+                  (1.0 - w) * lo.area_px + w * hi->area_px};
   };
   // a's new sample, when b's samples already bracket it (b's later frames
   // came first, or at the same stamp) ...
@@ -221,21 +242,21 @@ bool HypothesisSelector::InconsistentOverWindow(const Key& a, const Key& b) cons
          CountConsistent(it->second) == 0;
 }
 
-bool HypothesisSelector::Qualifies(const Evaluations& e) const {
-  if (CountConsistent(e) < opts_.min_consistent) return false;
+std::optional<HypothesisSelector::MotionFit> HypothesisSelector::Fit(const Evaluations& e) const {
   std::vector<const Evaluation*> pts;
   for (const Evaluation& x : e) {
     if (x.consistent) pts.push_back(&x);
   }
   if (pts.size() < 3 || ToSeconds(pts.back()->t - pts.front()->t) < opts_.min_motion_span_s)
-    return false;
+    return std::nullopt;
   // p(t) = p0 + v (t - t_ref), weighted by each point's inverse covariance.
-  const TimeNs t_ref = pts.front()->t;
+  MotionFit fit;
+  fit.t_ref = pts.front()->t;
   Eigen::Matrix<double, 6, 6> normal = Eigen::Matrix<double, 6, 6>::Zero();
   Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
   for (const Evaluation* x : pts) {
     const Eigen::Matrix3d& w = x->information;
-    const double tau = ToSeconds(x->t - t_ref);
+    const double tau = ToSeconds(x->t - fit.t_ref);
     normal.block<3, 3>(0, 0) += w;
     normal.block<3, 3>(0, 3) += tau * w;
     normal.block<3, 3>(3, 3) += tau * tau * w;
@@ -244,18 +265,26 @@ bool HypothesisSelector::Qualifies(const Evaluations& e) const {
   }
   normal.block<3, 3>(3, 0) = normal.block<3, 3>(0, 3);
   const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(normal);
-  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
-  const Eigen::Matrix<double, 6, 1> x = ldlt.solve(rhs);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return std::nullopt;
+  fit.x = ldlt.solve(rhs);
   double chi2 = 0.0;
   for (const Evaluation* p : pts) {
-    const Eigen::Vector3d r = p->p_enu_m - x.head<3>() - ToSeconds(p->t - t_ref) * x.tail<3>();
+    const Eigen::Vector3d r =
+        p->p_enu_m - fit.x.head<3>() - ToSeconds(p->t - fit.t_ref) * fit.x.tail<3>();
     chi2 += r.dot(p->information * r);
   }
   // A curved or erratic path (a bird) widens the fit's own errors.
   const double scale = std::max(1.0, chi2 / static_cast<double>(3 * pts.size() - 6));
-  const Eigen::Matrix3d v_cov =
-      scale * ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity()).block<3, 3>(3, 3);
-  const Eigen::Vector3d v = x.tail<3>();
+  fit.cov = scale * ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+  return fit;
+}
+
+bool HypothesisSelector::Qualifies(const Evaluations& e) const {
+  if (CountConsistent(e) < opts_.min_consistent) return false;
+  const std::optional<MotionFit> fit = Fit(e);
+  if (!fit) return false;
+  const Eigen::Matrix3d v_cov = fit->cov.block<3, 3>(3, 3);
+  const Eigen::Vector3d v = fit->x.tail<3>();
   const double speed = v.norm();
   const double speed_se =
       speed > 0.0 ? std::sqrt(v.dot(v_cov * v)) / speed : std::sqrt(v_cov.trace());
@@ -263,6 +292,57 @@ bool HypothesisSelector::Qualifies(const Evaluations& e) const {
   return speed + kSignificance * speed_se <= opts_.max_speed_mps &&
          speed - kSignificance * speed_se >= opts_.min_speed_mps &&
          v.z() - kSignificance * climb_se >= -opts_.max_descent_mps;
+}
+
+double HypothesisSelector::MeanArea(const Key& k) const {
+  const auto it = hypotheses_.find(k);
+  if (it == hypotheses_.end() || it->second.empty()) return 0.0;
+  double sum = 0.0;
+  for (const Sample& s : it->second) sum += s.area_px;
+  return sum / static_cast<double>(it->second.size());
+}
+
+bool HypothesisSelector::IsWholeOfSelection(const PairKey& pair) const {
+  const auto& [a, b] = pair;
+  const std::optional<int> sel_a = selected_[static_cast<std::size_t>(a.camera)];
+  const std::optional<int> sel_b = selected_[static_cast<std::size_t>(b.camera)];
+  if (!sel_a || !sel_b || (*sel_a == a.id && *sel_b == b.id)) return false;
+  const Key part_a{a.camera, *sel_a};
+  const Key part_b{b.camera, *sel_b};
+  // Larger in each camera, and by the ratio in one of them.
+  const double whole_a = MeanArea(a), whole_b = MeanArea(b);
+  const double area_a = MeanArea(part_a), area_b = MeanArea(part_b);
+  if (!(area_a > 0.0 && area_b > 0.0 && whole_a >= area_a && whole_b >= area_b)) return false;
+  if (std::max(whole_a / area_a, whole_b / area_b) < opts_.min_whole_area_ratio) return false;
+  // One 3-D motion, compared at the newest stamp.
+  const auto part_pair = pairs_.find(Ordered(part_a, part_b));
+  if (part_pair == pairs_.end()) return false;
+  const std::optional<MotionFit> whole = Fit(pairs_.at(pair));
+  const std::optional<MotionFit> part = Fit(part_pair->second);
+  if (!whole || !part) return false;
+  const auto at_newest = [&](const MotionFit& f, Eigen::Vector3d& p, Eigen::Matrix3d& p_cov) {
+    const double tau = ToSeconds(newest_ - f.t_ref);
+    Eigen::Matrix<double, 3, 6> j;
+    j << Eigen::Matrix3d::Identity(), tau * Eigen::Matrix3d::Identity();
+    p = j * f.x;
+    p_cov = j * f.cov * j.transpose();
+  };
+  Eigen::Vector3d p_whole, p_part;
+  Eigen::Matrix3d cov_whole, cov_part;
+  at_newest(*whole, p_whole, cov_whole);
+  at_newest(*part, p_part, cov_part);
+  const double dp_se = std::sqrt((cov_whole + cov_part).trace());
+  if ((p_whole - p_part).norm() > opts_.max_part_distance_m + 3.0 * dp_se) return false;
+  const Eigen::Vector3d v_whole = whole->x.tail<3>(), v_part = part->x.tail<3>();
+  const double dv_se =
+      std::sqrt((whole->cov.block<3, 3>(3, 3) + part->cov.block<3, 3>(3, 3)).trace());
+  return (v_whole - v_part).norm() <= 3.0 * dv_se + 0.1 * v_part.norm();
+}
+
+void HypothesisSelector::SetSelection(const Key& k) {
+  selected_[static_cast<std::size_t>(k.camera)] = k.id;
+  selected_at_[static_cast<std::size_t>(k.camera)] = newest_;
+  ++stats_.selections;
 }
 
 void HypothesisSelector::Select(const PairKey& pair) {
@@ -274,9 +354,8 @@ void HypothesisSelector::Select(const PairKey& pair) {
     // With another camera selected, a camera joins through a pair with it.
     if (std::none_of(selected_.begin(), selected_.end(),
                      [](const std::optional<int>& s) { return s.has_value(); })) {
-      sel_a = a.id;
-      sel_b = b.id;
-      stats_.selections += 2;
+      SetSelection(a);
+      SetSelection(b);
     }
     return;
   }
@@ -285,8 +364,7 @@ void HypothesisSelector::Select(const PairKey& pair) {
   const auto join = [&](const Key& anchor, const Key& joining, std::optional<int>& sel) {
     if (sel && !InconsistentOverWindow(anchor, {joining.camera, *sel})) return;
     if (sel) ++stats_.switches;
-    sel = joining.id;
-    ++stats_.selections;
+    SetSelection(joining);
   };
   if (sel_a == a.id) {
     join(a, b, sel_b);

@@ -123,6 +123,26 @@ void StereoFilter::EndTrack() {
   gated_streak_all_ = 0;
 }
 
+std::size_t StereoFilter::Restart(std::optional<TimeNs> discard_from) {
+  std::size_t dropped = 0;
+  if (tracking_) {
+    if (discard_from) {
+      while (!filtered_.empty() && filtered_.back().segment == segment_ &&
+             filtered_.back().t >= *discard_from) {
+        filtered_.pop_back();
+        steps_.pop_back();
+        ++dropped;
+      }
+      // A segment dropped whole leaves no gap in the numbering.
+      if (filtered_.empty() || filtered_.back().segment != segment_) --segment_;
+    }
+    EndTrack();
+  }
+  buffer_.clear();
+  stats_.discarded += static_cast<std::int64_t>(dropped);
+  return dropped;
+}
+
 bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
   // The newest sample is m; every other camera's latest sample is no later.
   // Triangulate at that other sample's time t_o, m's camera interpolated to

@@ -187,8 +187,18 @@ struct Pipeline::Impl {
           m.px = obs.px;
           m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
           m.frame = obs.frame;
+          m.area_px = obs.area_px;
           // Only the hypothesis the selector takes for the departure.
+          const fusion::AssociationStats before_offer =
+              selector ? selector->stats() : fusion::AssociationStats{};
           const bool take = !selector || selector->Offer(obs.track, m);
+          if (selector && selector->stats().wholes != before_offer.wholes) {
+            // The states since the part was selected are of the part.
+            filter->Restart(selector->part_selected_since());
+            if (pending && pending->t >= selector->part_selected_since()) pending.reset();
+          } else if (selector && selector->stats().switches != before_offer.switches) {
+            filter->Restart();  // the filter's track is of the object no longer selected
+          }
           obs.fused = take ? 1 : 0;
           const std::size_t before = filter->Filtered().size();
           const auto outcome = take ? filter->Add(m) : fusion::Outcome::kGated;

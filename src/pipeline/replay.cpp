@@ -178,8 +178,9 @@ std::string FormatReplaySummary(const ReplayResult& r) {
   const auto& a = p.association_stats;
   s += fmt::format(
       "association: {} detections offered, {} taken as the departure's, {} of other objects "
-      "held back; {} selections ({} replacing a wrong one)\n",
-      a.offered, a.passed, a.held, a.selections, a.switches);
+      "held back; {} selections ({} replacing a wrong one, {} a part of the aircraft by the "
+      "whole: {} states of the part dropped)\n",
+      a.offered, a.passed, a.held, a.selections, a.switches, a.wholes, f.discarded);
   s += fmt::format("raw triangulation: {} rows, {} points, {} monocular, {} inconsistent\n",
                    r.raw.summary.rows, r.raw.summary.points, r.raw.summary.monocular,
                    r.raw.summary.inconsistent);

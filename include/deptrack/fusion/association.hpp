@@ -37,6 +37,17 @@
 //    over its last `window` evaluations (a wrong early choice). Among
 //    several pairs qualifying on one measurement, the one with more
 //    consistent evaluations wins.
+//  - Whole over part: a tracker may follow a part of the aircraft on its
+//    own (a sunlit fin the sky's brightness cuts from the body, a wing), and
+//    that part's pair is stereo-consistent and moves like a departure, so it
+//    can be selected first and would hold. A qualifying pair replaces the
+//    selection in both its cameras when its 3-D motion is the selection's
+//    (its position within max_part_distance_m, its velocity within three
+//    standard errors and a tenth of the speed) and its detections are
+//    larger: in each camera at least as large as the selection's, in one at
+//    least min_whole_area_ratio times (mean areas over history_s). Two
+//    aircraft do not fly that close together at one velocity; the parts of
+//    one do.
 //  - Ending: a hypothesis without a measurement for forget_s (against the
 //    newest stamp offered) has ended; its history and pairs are dropped, and
 //    a selection of it is cleared. Histories keep history_s, so memory is
@@ -89,6 +100,13 @@ struct AssociationOptions {
   // A hypothesis without a measurement for this long has ended, s (at most
   // an hour).
   double forget_s = 2.0;
+  // Two detections moving together in 3-D are of one aircraft when their
+  // points are at most this far apart, m: an A380 spans 80 m, and parts'
+  // centroids are closer than its extremities.
+  double max_part_distance_m = 80.0;
+  // ... and the whole's detections are this many times a part's area in at
+  // least one camera (>= 1).
+  double min_whole_area_ratio = 1.5;
   // Samples and pair evaluations older than this before the newest stamp
   // offered are dropped, s; at least min_motion_span_s and max_pair_dt_s,
   // at most an hour.
@@ -105,6 +123,7 @@ struct AssociationStats {
   std::int64_t consistent = 0;   // ... that were of one point
   std::int64_t selections = 0;   // hypotheses that became a camera's selection
   std::int64_t switches = 0;     // ... replacing a live selection (a wrong early choice)
+  std::int64_t wholes = 0;       // ... replacing a part of the aircraft by the whole
   std::int64_t ended = 0;        // selected hypotheses that ended
 };
 
@@ -125,6 +144,9 @@ class HypothesisSelector {
   // The camera's selected hypothesis; nullopt when it has none (or the
   // camera is unknown).
   std::optional<int> selected(int camera) const;
+  // After a whole replaced a part (stats().wholes grew): the stamp from
+  // which the part was selected (the earlier of its two cameras').
+  TimeNs part_selected_since() const { return part_since_; }
   const AssociationStats& stats() const { return stats_; }
   const AssociationOptions& options() const { return opts_; }
 
@@ -138,6 +160,7 @@ class HypothesisSelector {
     TimeNs t = 0;
     Eigen::Vector2d px{0, 0};
     double sigma_px = 0.5;
+    double area_px = 0.0;
   };
   struct Evaluation {
     TimeNs t = 0;
@@ -157,10 +180,25 @@ class HypothesisSelector {
   // false when there were none.
   bool EvaluateAgainst(const Key& a, const Key& b);
   void Record(const Key& a, const Key& b, TimeNs t, const Sample& sa, const Sample& sb);
+  // Constant-velocity fit to a pair's consistent points: the state
+  // (position at t_ref, velocity) and its covariance, scaled up by the fit's
+  // own scatter; nullopt with too few points or too short a span.
+  struct MotionFit {
+    TimeNs t_ref = 0;
+    Eigen::Matrix<double, 6, 1> x = Eigen::Matrix<double, 6, 1>::Zero();
+    Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
+  };
+  std::optional<MotionFit> Fit(const Evaluations& e) const;
   bool Qualifies(const Evaluations& e) const;
+  // True when `pair` (qualifying) is the whole of the aircraft whose part
+  // is selected in its cameras (see the header comment).
+  bool IsWholeOfSelection(const PairKey& pair) const;
+  double MeanArea(const Key& k) const;
   // Consistent evaluations among the last `window`.
   int CountConsistent(const Evaluations& e) const;
   bool InconsistentOverWindow(const Key& a, const Key& b) const;
+  // Makes k its camera's selection, stamped with the newest stamp.
+  void SetSelection(const Key& k);
   // Applies the selection rules to a qualifying pair.
   void Select(const PairKey& pair);
 
@@ -169,6 +207,8 @@ class HypothesisSelector {
   std::map<Key, std::deque<Sample>> hypotheses_;  // live ones, samples sorted by t
   std::map<PairKey, Evaluations> pairs_;
   std::vector<std::optional<int>> selected_;  // per camera
+  std::vector<TimeNs> selected_at_;           // per camera: the stamp of its selection
+  TimeNs part_since_ = 0;
   TimeNs newest_ = 0;
   bool any_ = false;
   AssociationStats stats_;

@@ -55,6 +55,10 @@ struct PixelMeasurement {
   Eigen::Vector2d px{0, 0};  // centroid, pixels (distorted, as measured)
   double sigma_px = 0.5;     // one-sigma isotropic centroid noise, pixels, > 0
   std::int64_t frame = -1;   // frame index, for reports (-1 = unknown)
+  // Area of the detection (silhouette or difference blob), pixels; 0 when
+  // unknown. The filter ignores it; the hypothesis selector tells a whole
+  // aircraft from a part of it by it.
+  double area_px = 0.0;
 };
 
 enum class MotionModel { kConstantVelocity, kConstantAcceleration };
@@ -134,6 +138,8 @@ struct FilterStats {
   // Resets because one camera kept being gated while another's measurements
   // were accepted, and a fresh triangulation of both was consistent.
   std::int64_t one_camera_restarts = 0;
+  // States dropped by Restart(discard_from).
+  std::int64_t discarded = 0;
 };
 
 // --- Pure Kalman building blocks (used by the filter, tested alone) ---------
@@ -187,6 +193,14 @@ class StereoFilter {
   // them). Throws InputError for an earlier t than the previous one, an
   // unknown camera, a non-finite pixel or a σ that is not > 0.
   Outcome Add(const PixelMeasurement& m);
+
+  // Ends the live track, if any, and forgets the samples kept for an
+  // initialisation: what follows is of another target (the hypothesis
+  // selector replaced its choice), so the next segment starts from it alone.
+  // With discard_from, the live segment's states from that stamp on are
+  // dropped as well (they followed a part of the aircraft, not its
+  // reference point); returns how many were.
+  std::size_t Restart(std::optional<TimeNs> discard_from = std::nullopt);
 
   // Latest filtered state of the live track; nullopt before the first
   // initialisation and after a reset until the next one.
