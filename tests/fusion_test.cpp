@@ -8,6 +8,8 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <functional>
+#include <map>
+#include <memory>
 #include <numbers>
 #include <random>
 #include <set>
@@ -26,6 +28,7 @@
 #include "deptrack/triangulate/output.hpp"
 #include "deptrack/triangulate/pairing.hpp"
 #include "deptrack/triangulate/systematic.hpp"
+#include "deptrack/triangulate/triangulate.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::fusion {
@@ -733,6 +736,104 @@ TEST(CentroidModel, OffsetMatchesTheRenderedSilhouette) {
 }
 
 // The fused states carry the systematic covariance on top of the filter's.
+TEST(CentroidModel, TheUnknownTypeBoundCoversEveryTypesOffsetSeenInStereo) {
+  // Each type's body model seen by two cameras from every azimuth, low and
+  // high, close together and far apart, near and far: the triangulated
+  // silhouette centroid lies within 3σ of the unknown-type bound (of the
+  // type's size) from the reference point, along the velocity and across.
+  const triangulate::CentroidOffset bound = triangulate::UnknownTypeCentroidOffset();
+  const double deg = std::numbers::pi / 180.0;
+  const Eigen::Vector3d v(0.0, 70.0, 5.0), p(0.0, 0.0, 0.0);
+  const Eigen::Vector3d fwd = v.normalized();
+  const Eigen::Vector3d right = fwd.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d up = right.cross(fwd);
+  for (const std::string& name : sim::KnownAircraftNames()) {
+    SCOPED_TRACE(name);
+    const sim::AircraftType type = sim::AircraftByName(name);
+    const double size = std::max(type.length_m, type.span_m);
+    const CentroidModel model(type);
+    double worst_along = 0.0, worst_across = 0.0;
+    for (double range : {400.0, 2500.0})
+      for (double az = 0.0; az < 360.0; az += 15.0)
+        for (double el : {0.5, 3.0, 20.0})
+          for (double between : {1.0, 4.0, 12.0}) {
+            std::vector<camera::Pinhole> cams;
+            for (double a : {az, az + between}) {
+              // From the aircraft towards the camera: azimuth from the nose.
+              const Eigen::Vector3d dir(std::sin(a * deg) * std::cos(el * deg),
+                                        std::cos(a * deg) * std::cos(el * deg),
+                                        -std::sin(el * deg));
+              camera::PinholeParams pp;
+              pp.position_enu_m = p + range * dir;
+              pp.attitude.yaw_deg = std::atan2(-dir.x(), -dir.y()) / deg;
+              pp.attitude.pitch_deg = std::asin(-dir.z()) / deg;
+              pp.focal_px = 3000.0;
+              pp.principal_point_px = {960.0, 540.0};
+              cams.emplace_back(pp);
+            }
+            std::vector<triangulate::View> views;
+            for (const camera::Pinhole& c : cams) {
+              const auto ref = c.Project(p);
+              const auto off = model.OffsetPx(c, p, v);
+              ASSERT_TRUE(ref && off);
+              views.push_back({&c, *ref + *off, 0.5, ""});
+            }
+            const triangulate::Estimate e =
+                triangulate::Triangulate(views, triangulate::Method::kOptimal);
+            const Eigen::Vector3d d = e.p_enu_m - p;
+            worst_along = std::max(worst_along, std::abs(d.dot(fwd)));
+            worst_across = std::max({worst_across, std::abs(d.dot(right)), std::abs(d.dot(up))});
+          }
+    EXPECT_LE(worst_along, 3.0 * bound.along_fraction * size);
+    EXPECT_LE(worst_across, 3.0 * bound.across_fraction * size);
+    // Not a bound so loose that it says nothing: the worst case uses a good
+    // part of it.
+    if (name == "747") {
+      EXPECT_GT(worst_along, 1.5 * bound.along_fraction * size);
+    }
+  }
+}
+
+TEST(StereoFilter, TheCentroidBoundIsAFractionOfTheSizeTheBoxesMeasure) {
+  // The same departure with detections boxed as a 737 (39.5 m) and as a
+  // 747 (70.7 m) would be: the measured size, and the along-track σ with it.
+  const KokcRun& run = SharedRun();
+  std::vector<camera::CameraCalibration> cals;
+  for (std::size_t c = 0; c < run.cams.size(); ++c) {
+    camera::CameraCalibration cal;
+    cal.name = run.names[c];
+    cal.image = plan::NominalImageSize(run.site, run.names[c]);
+    cal.pinhole = run.cams[c].params();
+    cals.push_back(cal);
+  }
+  FilterOptions opts;
+  opts.systematic = std::make_shared<const triangulate::SystematicModel>(
+      cals, triangulate::UnknownTypeCentroidOffset());
+  std::map<double, std::vector<FusedState>> smoothed;
+  for (const double size : {39.5, 70.7}) {
+    StereoFilter f(run.ptrs(), run.names, opts);
+    for (PixelMeasurement m : run.Measurements()) {
+      m.extent_px =
+          size * std::sqrt(0.5 * [&] {
+            const auto j =
+                run.cams[static_cast<std::size_t>(m.camera)].ProjectionJacobian(run.Truth(m.t));
+            return (j * j.transpose()).trace();
+          }());
+      f.Add(m);
+    }
+    smoothed[size] = f.Smoothed();
+    ASSERT_FALSE(smoothed[size].empty());
+    EXPECT_NEAR(smoothed[size].back().size_m, size / 0.9, 0.03 * size) << size;
+    // Filtered states carry the size measured so far; the first ones none.
+    EXPECT_EQ(f.Filtered().front().size_m, 0.0);
+  }
+  const FusedState& a = smoothed[39.5].back();
+  const FusedState& b = smoothed[70.7].back();
+  const Eigen::Vector3d along = a.v_enu_mps.normalized();
+  const double ratio = std::sqrt(along.dot(b.p_cov_m2 * along) / along.dot(a.p_cov_m2 * along));
+  EXPECT_NEAR(ratio, 70.7 / 39.5, 0.1);
+}
+
 TEST(StereoFilter, SystematicCovarianceIsAddedToEveryOutputState) {
   const site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
   std::vector<camera::CameraCalibration> cals;

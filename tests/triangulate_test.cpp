@@ -886,13 +886,55 @@ TEST(Systematic, OneCameraGetsNoCalibrationTermAlongItsLineOfSight) {
   EXPECT_GT(c.trace(), 0.0);
 }
 
-TEST(Systematic, CentroidOffsetBoundLiesAlongTheVelocity) {
+TEST(Systematic, CentroidOffsetBoundLiesAlongTheVelocityAndScalesWithTheSize) {
   const SystematicModel sys({}, UnknownTypeCentroidOffset());
-  const Eigen::Matrix3d c = sys.CentroidCovariance(Eigen::Vector3d(0, -70, 0));
-  EXPECT_NEAR(c(1, 1), 2.4 * 2.4, 1e-12);
-  EXPECT_NEAR(c(0, 0), 0.6 * 0.6, 1e-12);
-  EXPECT_NEAR(c(2, 2), 0.6 * 0.6, 1e-12);
+  const Eigen::Vector3d v(0, -70, 0);
+  // Not measured: the largest aircraft's size.
+  Eigen::Matrix3d c = sys.CentroidCovariance(v);
+  EXPECT_NEAR(std::sqrt(c(1, 1)), 0.09 * kLargestAircraftSizeM, 1e-9);
+  EXPECT_NEAR(std::sqrt(c(0, 0)), 0.035 * kLargestAircraftSizeM, 1e-9);
+  EXPECT_NEAR(std::sqrt(c(2, 2)), 0.035 * kLargestAircraftSizeM, 1e-9);
   EXPECT_NEAR(c(0, 1), 0.0, 1e-12);
+  // A measured 40 m aircraft.
+  c = sys.CentroidCovariance(v, 40.0);
+  EXPECT_NEAR(std::sqrt(c(1, 1)), 3.6, 1e-9);
+  EXPECT_NEAR(std::sqrt(c(0, 0)), 1.4, 1e-9);
+  // A known type's size wins over a measured one.
+  const SystematicModel known({}, KnownTypeCentroidOffset(70.7));
+  EXPECT_NEAR(std::sqrt(known.CentroidCovariance(v, 40.0)(1, 1)), 0.09 * 70.7, 1e-9);
+  CentroidOffset bad = UnknownTypeCentroidOffset();
+  bad.size_m = -1;
+  EXPECT_NE(bad.Validate().find("size_m"), std::string::npos);
+  bad = UnknownTypeCentroidOffset();
+  bad.along_fraction = 2;
+  EXPECT_NE(bad.Validate().find("along_fraction"), std::string::npos);
+}
+
+TEST(Systematic, SizeFromTheDetectionsBoxesIsTheirNinetiethPercentileExtent) {
+  camera::PinholeParams pp;
+  pp.focal_px = 2000.0;
+  pp.principal_point_px = {960, 540};
+  const camera::Pinhole cam(pp);  // at the origin, looking north
+  const Eigen::Vector3d p(0.0, 1000.0, 0.0);
+  // 80 px at 1 km through a 2000 px lens: 40 m.
+  EXPECT_NEAR(SizeEstimate::ExtentM(cam, p, 80.0), 40.0, 1e-6);
+  EXPECT_EQ(SizeEstimate::ExtentM(cam, Eigen::Vector3d(0.0, -1000.0, 0.0), 80.0), 0.0);
+  EXPECT_EQ(SizeEstimate::ExtentM(cam, p, 0.0), 0.0);
+
+  SizeEstimate size;
+  for (int k = 0; k + 1 < SizeEstimate::kMinSamples; ++k) size.Add(36.0);
+  EXPECT_EQ(size.SizeM(), 0.0);  // too few yet
+  size.Add(std::nan(""));        // ignored
+  size.Add(-3.0);
+  EXPECT_EQ(size.samples(), SizeEstimate::kMinSamples - 1);
+  // 90 boxes of the whole 36 m span, 10 of the fuselage alone (wings too
+  // faint), 5 grown by a merge: the whole's extent over 0.9.
+  size = {};
+  for (int k = 0; k < 90; ++k) size.Add(36.0);
+  for (int k = 0; k < 10; ++k) size.Add(6.0);
+  EXPECT_NEAR(size.SizeM(), 36.25 / 0.9, 1e-9);
+  for (int k = 0; k < 5; ++k) size.Add(300.0);  // beyond the histogram: its last bin
+  EXPECT_NEAR(size.SizeM(), 36.25 / 0.9, 1e-9);
 }
 
 }  // namespace systematic_test

@@ -5,6 +5,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 
 #include "app/checks.hpp"
@@ -38,18 +39,21 @@ struct Options {
   bool no_systematic_sigma = false;
 };
 
-// The centroid-offset bound for --aircraft-type: the unknown-type bound, or
-// the same fractions (6 % along, 1.5 % across) of the known type's length.
+// The centroid-offset bound for --aircraft-type: the unknown-type bound (of
+// the size measured from the silhouettes), or the same fractions of the
+// known type's size.
 // What a type's centroid model leaves of the offset (the real aircraft's
 // shape, its bank and the tracker's silhouette differ from the body
-// model): fractions of the type's length.
+// model): fractions of the type's size.
 constexpr double kModelResidualAlong = 0.015;
 constexpr double kModelResidualAcross = 0.005;
 
+double SizeOf(const sim::AircraftType& t) { return std::max(t.length_m, t.span_m); }
+
 triangulate::CentroidOffset CentroidOffsetFor(const std::string& type) {
   if (type == "unknown") return triangulate::UnknownTypeCentroidOffset();
-  const sim::AircraftType t = sim::AircraftByName(type);  // ConfigError names the known ones
-  return {0.06 * t.length_m, 0.015 * t.length_m};
+  // ConfigError names the known types.
+  return triangulate::KnownTypeCentroidOffset(SizeOf(sim::AircraftByName(type)));
 }
 
 void PrintProgress(const pipeline::Progress& p) {
@@ -107,7 +111,7 @@ int Run(const Options& o) {
   if (o.aircraft_type != "unknown") {
     const sim::AircraftType type = sim::AircraftByName(o.aircraft_type);
     ro.pipeline.fusion.centroid_model = std::make_shared<const fusion::CentroidModel>(type);
-    fused_offset = {kModelResidualAlong * type.length_m, kModelResidualAcross * type.length_m};
+    fused_offset = {kModelResidualAlong, kModelResidualAcross, SizeOf(type)};
   }
   if (!o.no_systematic_sigma) {
     ro.pipeline.fusion.systematic =

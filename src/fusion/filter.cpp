@@ -104,16 +104,17 @@ FusedState StereoFilter::MakeState(const Eigen::VectorXd& x, const Eigen::Matrix
   s.t = t;
   s.p_enu_m = x.head<3>();
   s.v_enu_mps = x.segment<3>(3);
-  s.p_cov_m2 = p.block<3, 3>(0, 0) + SystematicCovariance(s.p_enu_m, s.v_enu_mps);
+  s.size_m = size_.SizeM();
+  s.p_cov_m2 = p.block<3, 3>(0, 0) + SystematicCovariance(s.p_enu_m, s.v_enu_mps, s.size_m);
   s.v_cov = p.block<3, 3>(3, 3);
   s.segment = segment_;
   return s;
 }
 
 Eigen::Matrix3d StereoFilter::SystematicCovariance(const Eigen::Vector3d& p,
-                                                   const Eigen::Vector3d& v) const {
+                                                   const Eigen::Vector3d& v, double size_m) const {
   if (!opts_.systematic) return Eigen::Matrix3d::Zero();
-  return opts_.systematic->Covariance(p, v, opts_.systematic->ViewsSeeing(p));
+  return opts_.systematic->Covariance(p, v, opts_.systematic->ViewsSeeing(p), size_m);
 }
 
 void StereoFilter::EndTrack() {
@@ -190,6 +191,9 @@ bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
     const TimeNs t0 = interpolated ? other->t : m.t;
     ++segment_;
     ++stats_.segments;
+    size_ = {};
+    segment_size_m_.resize(static_cast<std::size_t>(segment_) + 1);
+    segment_size_m_.back() = 0.0;
     stats_.initialised_with += interpolated ? 3 : 2;
     x_ = Eigen::VectorXd::Zero(n_);
     x_.head<3>() = e.p_enu_m;
@@ -324,6 +328,8 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
   buffer();  // the latest accepted samples: a restart pairs with them
   x_ = x;
   p_ = p;
+  size_.Add(triangulate::SizeEstimate::ExtentM(cam, x.head<3>(), m.extent_px));
+  segment_size_m_[static_cast<std::size_t>(segment_)] = size_.SizeM();
   if (new_step) {
     kalman::Step step;
     step.t = m.t;
@@ -381,7 +387,8 @@ std::vector<FusedState> StereoFilter::Smoothed() const {
     FusedState s = filtered_[k];
     s.p_enu_m = sm.x[k].head<3>();
     s.v_enu_mps = sm.x[k].segment<3>(3);
-    s.p_cov_m2 = sm.p[k].block<3, 3>(0, 0) + SystematicCovariance(s.p_enu_m, s.v_enu_mps);
+    s.size_m = segment_size_m_[static_cast<std::size_t>(s.segment)];
+    s.p_cov_m2 = sm.p[k].block<3, 3>(0, 0) + SystematicCovariance(s.p_enu_m, s.v_enu_mps, s.size_m);
     s.v_cov = sm.p[k].block<3, 3>(3, 3);
     out.push_back(std::move(s));
   }

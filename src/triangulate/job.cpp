@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <memory>
 
 #include "deptrack/core/error.hpp"
@@ -28,8 +29,31 @@ bool Usable(const PointRow& r) {
 }
 }  // namespace
 
+double MeasuredSizeM(const std::vector<PointRow>& rows, const std::vector<io::Track2d>& tracks,
+                     const std::vector<const camera::Camera*>& cameras) {
+  SizeEstimate size;
+  for (std::size_t c = 0; c < tracks.size() && c < cameras.size(); ++c) {
+    std::vector<const io::Observation2d*> boxed;
+    for (const io::Observation2d& o : tracks[c].obs) {
+      if (o.state == io::DetectionState::kDetected && !o.bbox.empty()) boxed.push_back(&o);
+    }
+    std::sort(boxed.begin(), boxed.end(),
+              [](const io::Observation2d* a, const io::Observation2d* b) { return a->t < b->t; });
+    for (const PointRow& row : rows) {
+      if (!Usable(row)) continue;
+      const auto at =
+          std::lower_bound(boxed.begin(), boxed.end(), row.t,
+                           [](const io::Observation2d* o, TimeNs t) { return o->t < t; });
+      if (at == boxed.end() || (*at)->t != row.t) continue;
+      size.Add(SizeEstimate::ExtentM(*cameras[c], row.estimate->p_enu_m,
+                                     std::max((*at)->bbox.width, (*at)->bbox.height)));
+    }
+  }
+  return size.SizeM();
+}
+
 void AddSystematicCovariance(const SystematicModel& model, double pixel_sigma_px,
-                             std::vector<PointRow>& rows) {
+                             double measured_size_m, std::vector<PointRow>& rows) {
   // The velocity at each point from its usable neighbours within ±1 s (for
   // the clock offsets' term and the direction of the centroid offset).
   const TimeNs window = FromSeconds(1.0);
@@ -51,7 +75,8 @@ void AddSystematicCovariance(const SystematicModel& model, double pixel_sigma_px
       const int c = model.Index(name);
       if (c >= 0) views.push_back({c, pixel_sigma_px});
     }
-    row.estimate->covariance_enu_m2 += model.Covariance(row.estimate->p_enu_m, v, views);
+    row.estimate->covariance_enu_m2 +=
+        model.Covariance(row.estimate->p_enu_m, v, views, measured_size_m);
   }
 }
 
@@ -112,8 +137,9 @@ JobResult RunJob(const std::vector<camera::CameraCalibration>& calibrations,
     std::vector<camera::CameraCalibration> used_cals;
     for (size_t k = 0; k < calibrations.size(); ++k)
       if (used[k]) used_cals.push_back(calibrations[k]);
+    result.measured_size_m = MeasuredSizeM(result.rows, corrected, cameras);
     AddSystematicCovariance(SystematicModel(used_cals, options.centroid_offset),
-                            options.pixel_sigma_px, result.rows);
+                            options.pixel_sigma_px, result.measured_size_m, result.rows);
   }
   result.summary = Summarise(result.rows);
   return result;

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 
 #include "deptrack/core/error.hpp"
@@ -10,15 +11,47 @@
 namespace deptrack::triangulate {
 
 std::string CentroidOffset::Validate() const {
-  if (!(along_sigma_m >= 0 && along_sigma_m <= 100)) return "along_sigma_m must be in [0, 100] m";
-  if (!(across_sigma_m >= 0 && across_sigma_m <= 100))
-    return "across_sigma_m must be in [0, 100] m";
+  if (!(along_fraction >= 0 && along_fraction <= 1)) return "along_fraction must be in [0, 1]";
+  if (!(across_fraction >= 0 && across_fraction <= 1)) return "across_fraction must be in [0, 1]";
+  if (!(size_m >= 0 && size_m <= 1000)) return "size_m must be in [0, 1000] m";
   return {};
 }
 
-CentroidOffset UnknownTypeCentroidOffset() {
-  constexpr double kTypicalLengthM = 40.0;
-  return {0.06 * kTypicalLengthM, 0.015 * kTypicalLengthM};
+double CentroidOffset::SizeFor(double measured_size_m) const {
+  if (size_m > 0) return size_m;
+  return measured_size_m > 0 ? measured_size_m : kLargestAircraftSizeM;
+}
+
+CentroidOffset UnknownTypeCentroidOffset() { return {0.09, 0.035, 0.0}; }
+CentroidOffset KnownTypeCentroidOffset(double size_m) { return {0.09, 0.035, size_m}; }
+
+double SizeEstimate::ExtentM(const camera::Camera& camera, const Eigen::Vector3d& p,
+                             double extent_px) {
+  if (!(extent_px > 0) || !camera.Project(p)) return 0.0;
+  // Pixels per metre across the line of sight: the projection Jacobian's
+  // two singular values, averaged in square.
+  const Eigen::Matrix<double, 2, 3> j = camera.ProjectionJacobian(p);
+  const double px_per_m = std::sqrt(0.5 * (j * j.transpose()).trace());
+  return px_per_m > 0 && std::isfinite(px_per_m) ? extent_px / px_per_m : 0.0;
+}
+
+void SizeEstimate::Add(double extent_m) {
+  if (!(extent_m > 0) || !std::isfinite(extent_m)) return;
+  ++bins_[static_cast<std::size_t>(std::min(kBins - 1.0, std::floor(extent_m / kBinM)))];
+  ++n_;
+}
+
+double SizeEstimate::SizeM() const {
+  if (n_ < kMinSamples) return 0.0;
+  constexpr double kPercentile = 0.9;
+  constexpr double kExtentOverSize = 0.9;
+  const double rank = kPercentile * n_;
+  int below = 0;
+  for (int b = 0; b < kBins; ++b) {
+    below += bins_[static_cast<std::size_t>(b)];
+    if (below >= rank) return (b + 1) * kBinM / kExtentOverSize;
+  }
+  return kBins * kBinM / kExtentOverSize;
 }
 
 struct SystematicModel::Entry {
@@ -143,21 +176,24 @@ Eigen::Matrix3d SystematicModel::CalibrationCovariance(const Eigen::Vector3d& p,
   return 0.5 * (out + out.transpose());
 }
 
-Eigen::Matrix3d SystematicModel::CentroidCovariance(const Eigen::Vector3d& direction) const {
+Eigen::Matrix3d SystematicModel::CentroidCovariance(const Eigen::Vector3d& direction,
+                                                    double measured_size_m) const {
+  const double size = offset_.SizeFor(measured_size_m);
+  const double along = offset_.along_fraction * size, across = offset_.across_fraction * size;
   const double n = direction.norm();
   if (!(n > 1e-9)) {
-    const double s = std::max(offset_.along_sigma_m, offset_.across_sigma_m);
+    const double s = std::max(along, across);
     return s * s * Eigen::Matrix3d::Identity();
   }
   const Eigen::Vector3d d = direction / n;
-  const Eigen::Matrix3d along = d * d.transpose();
-  return offset_.along_sigma_m * offset_.along_sigma_m * along +
-         offset_.across_sigma_m * offset_.across_sigma_m * (Eigen::Matrix3d::Identity() - along);
+  const Eigen::Matrix3d on = d * d.transpose();
+  return along * along * on + across * across * (Eigen::Matrix3d::Identity() - on);
 }
 
 Eigen::Matrix3d SystematicModel::Covariance(const Eigen::Vector3d& p, const Eigen::Vector3d& v,
-                                            const std::vector<ViewWeight>& views) const {
-  return CalibrationCovariance(p, v, views) + CentroidCovariance(v);
+                                            const std::vector<ViewWeight>& views,
+                                            double measured_size_m) const {
+  return CalibrationCovariance(p, v, views) + CentroidCovariance(v, measured_size_m);
 }
 
 std::vector<SystematicModel::ViewWeight> SystematicModel::ViewsSeeing(

@@ -59,6 +59,10 @@ struct PixelMeasurement {
   // unknown. The filter ignores it; the hypothesis selector tells a whole
   // aircraft from a part of it by it.
   double area_px = 0.0;
+  // The larger side of the detection's box, pixels; 0 when unknown. The
+  // filter measures the aircraft's size from it (the centroid-offset bound
+  // of an unknown type is a fraction of that size).
+  double extent_px = 0.0;
 };
 
 enum class MotionModel { kConstantVelocity, kConstantAcceleration };
@@ -117,6 +121,10 @@ struct FusedState {
   int segment = 0;      // 0, 1, ...: a new segment starts at every (re)initialisation
   int n_updates = 0;    // measurements merged into this state
   std::string cameras;  // names of those measurements' cameras, '+'-joined ("master+remote")
+  // The aircraft's size (the larger of length and span) measured from the
+  // detections' boxes: so far (filtered) or over the segment (smoothed), m;
+  // 0 while unmeasured (PixelMeasurement::extent_px).
+  double size_m = 0.0;
 };
 
 enum class Outcome {
@@ -219,8 +227,10 @@ class StereoFilter {
   bool RestartOnBothCameras(const PixelMeasurement& m);
   void EndTrack();
   FusedState MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t) const;
-  // opts_.systematic's covariance at a state (zero without a model).
-  Eigen::Matrix3d SystematicCovariance(const Eigen::Vector3d& p, const Eigen::Vector3d& v) const;
+  // opts_.systematic's covariance at a state for a measured size (zero
+  // without a model).
+  Eigen::Matrix3d SystematicCovariance(const Eigen::Vector3d& p, const Eigen::Vector3d& v,
+                                       double size_m) const;
 
   std::vector<const camera::Camera*> cameras_;
   std::vector<std::string> names_;
@@ -236,6 +246,11 @@ class StereoFilter {
   int gated_streak_all_ = 0;              // consecutive gated measurements, any camera
   std::vector<PixelMeasurement> buffer_;  // initialisation buffer / recent gated
   int segment_ = -1;
+
+  // The aircraft's size measured over the live segment, and each segment's
+  // final one (by segment number).
+  triangulate::SizeEstimate size_;
+  std::vector<double> segment_size_m_;
 
   std::vector<kalman::Step> steps_;
   std::vector<FusedState> filtered_;

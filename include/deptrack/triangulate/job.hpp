@@ -42,6 +42,9 @@ struct JobResult {
   std::vector<PointRow> rows;
   PointsSummary summary;
   std::vector<std::string> warnings;  // e.g. calibrations no track uses
+  // The aircraft's size from the detections' boxes (MeasuredSizeM), m; 0
+  // when not measured (or without systematic_uncertainty).
+  double measured_size_m = 0.0;
 };
 
 // Throws ConfigError when a calibration's frame origin is more than
@@ -52,10 +55,17 @@ JobResult RunJob(const std::vector<camera::CameraCalibration>& calibrations,
                  const std::vector<io::Track2d>& tracks, const site::Site& site,
                  const JobOptions& options);
 
+// The aircraft's size (SizeEstimate) from the boxes of the detections at
+// each usable point's stamp (the cameras in `tracks`, `cameras` in the same
+// order); 0 when too few have boxes.
+double MeasuredSizeM(const std::vector<PointRow>& rows, const std::vector<io::Track2d>& tracks,
+                     const std::vector<const camera::Camera*>& cameras);
+
 // Adds model.Covariance() at each usable point (ok or small_angle, with a
-// covariance) of its cameras, velocity from the neighbouring points.
+// covariance) of its cameras, velocity from the neighbouring points, for
+// the measured size (m; 0: none).
 void AddSystematicCovariance(const SystematicModel& model, double pixel_sigma_px,
-                             std::vector<PointRow>& rows);
+                             double measured_size_m, std::vector<PointRow>& rows);
 
 // Distance between the calibration's and the site's ENU origins, metres.
 double OriginMismatchM(const camera::CameraCalibration& cal, const site::Site& site);
