@@ -240,6 +240,23 @@ TEST(Pipeline, AFrameOfTheWrongSizeStopsThatCameraWithoutADeadlock) {
   EXPECT_EQ(r.cameras[1].frames_read, 200);
 }
 
+TEST(TrackOrder, LeavesOutADetectionNotAfterItsTracksPreviousOneAndForgetsEndedTracks) {
+  // start-hd-hard's master: a blob of track 30 stamped at the middle of
+  // frames 1590 and 1610, then the silhouette of frame 1610 at its own
+  // stamp, equal; the selector refused the second and the fusion stopped.
+  TrackOrder order(10 * kNsPerSecond);
+  const TimeNs t0 = 1'374'838'153 * kNsPerSecond;
+  EXPECT_TRUE(order.Accept(30, t0));
+  EXPECT_FALSE(order.Accept(30, t0));              // the same stamp
+  EXPECT_FALSE(order.Accept(30, t0 - 1'000'000));  // earlier
+  EXPECT_TRUE(order.Accept(31, t0 - 1'000'000));   // another track may be earlier
+  EXPECT_TRUE(order.Accept(30, t0 + 33'333'333));  // later again
+  EXPECT_FALSE(order.Accept(30, t0 + 33'333'333));
+  // Many tracks over a long run: the ended ones are forgotten.
+  for (int id = 100; id < 1100; ++id) EXPECT_TRUE(order.Accept(id, t0 + id * kNsPerSecond));
+  EXPECT_LE(order.tracks(), 80u);
+}
+
 TEST(Pipeline, InvalidOptionsAndMissingPartsAreConfigErrors) {
   PipelineOptions bad;
   bad.frame_queue_capacity = 0;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <map>
 #include <mutex>
 #include <variant>
 
@@ -63,6 +64,8 @@ struct Pipeline::Impl {
     std::int64_t expected_frames = -1;
     double source_busy_s = 0, tracker_busy_s = 0;
     std::int64_t late = 0;
+    std::int64_t unordered_in_track = 0;
+    TrackOrder order;  // of the detections offered to the fusion
     std::string source_error, tracker_error;
     io::Track2d track;  // writer thread
   };
@@ -178,7 +181,15 @@ struct Pipeline::Impl {
         output->Push(*pending);
         pending.reset();
       }
-      if (!fusion_failed && obs.state == io::DetectionState::kDetected) {
+      bool in_track_order = true;
+      if (obs.state == io::DetectionState::kDetected) {
+        in_track_order = cams[next]->order.Accept(obs.track, t);
+        if (!in_track_order) {
+          ++cams[next]->unordered_in_track;
+          obs.fused = 0;
+        }
+      }
+      if (!fusion_failed && in_track_order && obs.state == io::DetectionState::kDetected) {
         try {
           const auto t0 = Clock::now();
           fusion::PixelMeasurement m;
@@ -188,6 +199,7 @@ struct Pipeline::Impl {
           m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
           m.frame = obs.frame;
           m.area_px = obs.area_px;
+          if (!obs.bbox.empty()) m.extent_px = std::max(obs.bbox.width, obs.bbox.height);
           // Only the hypothesis the selector takes for the departure.
           const fusion::AssociationStats before_offer =
               selector ? selector->stats() : fusion::AssociationStats{};
@@ -233,6 +245,16 @@ struct Pipeline::Impl {
     }
   }
 };
+
+bool TrackOrder::Accept(int track, TimeNs t) {
+  const auto [at, fresh] = last_.try_emplace(track, t);
+  if (!fresh && t <= at->second) return false;
+  at->second = t;
+  if (last_.size() > 64) {
+    std::erase_if(last_, [&](const auto& e) { return t - e.second > forget_after_; });
+  }
+  return true;
+}
 
 Pipeline::Pipeline(std::vector<CameraStream> streams, const PipelineOptions& options, Sink* sink)
     : impl_(std::make_unique<Impl>()) {
@@ -307,6 +329,7 @@ PipelineResult Pipeline::Wait() {
     rep.observation_queue = c->observations->counters();
     rep.tracker = c->tracker->stats();
     rep.late_observations = c->late;
+    rep.unordered_in_track = c->unordered_in_track;
     rep.source_busy_s = c->source_busy_s;
     rep.tracker_busy_s = c->tracker_busy_s;
     rep.error = !c->source_error.empty() ? c->source_error : c->tracker_error;

@@ -176,14 +176,31 @@ std::string FormatReplaySummary(const ReplayResult& r) {
       p.filtered.size(), p.smoothed.size(), p.fusion_busy_s,
       p.fusion_error.empty() ? "" : "; ERROR " + p.fusion_error);
   const auto& a = p.association_stats;
+  std::int64_t unordered = 0;
+  for (const auto& c : p.cameras) unordered += c.unordered_in_track;
   s += fmt::format(
       "association: {} detections offered, {} taken as the departure's, {} of other objects "
       "held back; {} selections ({} replacing a wrong one, {} a part of the aircraft by the "
-      "whole: {} states of the part dropped)\n",
-      a.offered, a.passed, a.held, a.selections, a.switches, a.wholes, f.discarded);
+      "whole: {} states of the part dropped); {} detections out of time order in their track "
+      "left out\n",
+      a.offered, a.passed, a.held, a.selections, a.switches, a.wholes, f.discarded, unordered);
   s += fmt::format("raw triangulation: {} rows, {} points, {} monocular, {} inconsistent\n",
                    r.raw.summary.rows, r.raw.summary.points, r.raw.summary.monocular,
                    r.raw.summary.inconsistent);
+  // The size the centroid-offset σ are fractions of (per smoothed segment).
+  std::string sizes;
+  int last_segment = -1;
+  for (const fusion::FusedState& st : p.smoothed) {
+    if (st.segment == last_segment) continue;
+    last_segment = st.segment;
+    sizes += fmt::format("{}{}", sizes.empty() ? "" : ", ",
+                         st.size_m > 0 ? fmt::format("{:.1f} m", st.size_m) : "not measured");
+  }
+  s += fmt::format(
+      "aircraft size from the detections' boxes: {} (raw points), {} (per smoothed "
+      "segment)\n",
+      r.raw.measured_size_m > 0 ? fmt::format("{:.1f} m", r.raw.measured_size_m) : "not measured",
+      sizes.empty() ? "none" : sizes);
   std::int64_t frames = 0;
   for (const auto& c : p.cameras) frames += c.frames_read;
   s += fmt::format("wall {:.2f} s, {:.0f} frames/s over all cameras\n", p.wall_s,

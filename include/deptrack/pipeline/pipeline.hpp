@@ -19,6 +19,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 #include <thread>
@@ -33,6 +34,25 @@
 #include "deptrack/video/source.hpp"
 
 namespace deptrack::pipeline {
+
+// Which of one camera's detections keep their track's time order: a
+// difference blob is stamped at the middle of its frame pair and a
+// silhouette at its frame, so one track's stamps can repeat or step back
+// when the tracker changes path or gap. The fusion needs each track's
+// stamps increasing; a detection that is not after its track's previous
+// accepted one is left out. Memory stays bounded: tracks silent for
+// forget_after are forgotten (ids only count up).
+class TrackOrder {
+ public:
+  explicit TrackOrder(TimeNs forget_after = 60 * kNsPerSecond) : forget_after_(forget_after) {}
+  // True when t is after track's previous accepted stamp (or the first).
+  bool Accept(int track, TimeNs t);
+  std::size_t tracks() const { return last_.size(); }
+
+ private:
+  TimeNs forget_after_;
+  std::map<int, TimeNs> last_;
+};
 
 struct CameraStream {
   std::string name;                            // "master", "remote", ...
@@ -85,7 +105,11 @@ struct CameraReport {
   QueueCounters observation_queue;
   track::TrackerStats tracker;
   std::int64_t late_observations = 0;  // dropped by the merge (live only)
-  double source_busy_s = 0.0;          // decode + plane extraction
+  // Detections not after their track's previous one (a difference blob is
+  // stamped at the middle of its frame pair, a silhouette at its frame):
+  // not offered to the fusion, which needs each track's stamps increasing.
+  std::int64_t unordered_in_track = 0;
+  double source_busy_s = 0.0;  // decode + plane extraction
   double tracker_busy_s = 0.0;
   std::string error;  // empty, or why this camera's stream ended early
 };
