@@ -651,7 +651,7 @@ TEST(FusedCsv, WritesEveryStateWithPositionSigmaAndVelocity) {
   std::getline(text, line);
   EXPECT_EQ(line, FusedCsvHeader());
   const auto header = SplitCsv(line);
-  ASSERT_EQ(header.size(), 19u);
+  ASSERT_EQ(header.size(), 20u);
   const auto col = [&](const char* name) {
     return static_cast<size_t>(std::find(header.begin(), header.end(), name) - header.begin());
   };
@@ -669,6 +669,8 @@ TEST(FusedCsv, WritesEveryStateWithPositionSigmaAndVelocity) {
     EXPECT_NEAR(std::stod(f[col("height_above_runway_m")]), rc.height_m, 6e-4);
     EXPECT_EQ(f[col("cameras")], s.cameras);
     EXPECT_EQ(f[col("status")], "smoothed");
+    // No boxes in this run: the size is not measured, the cell empty.
+    EXPECT_EQ(f[col("size_m")], "");
     ++k;
   }
   EXPECT_EQ(k, res.smoothed.size());

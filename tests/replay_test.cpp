@@ -125,6 +125,16 @@ TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
                         "smoothed.csv", "summary.txt"})
     EXPECT_TRUE(fs::exists(fs::path(out) / f)) << f;
   EXPECT_GT(r.raw.summary.points, frames / 2);
+  // The aircraft's size from its boxes, the basis of the centroid-offset
+  // σ: the scenario's aircraft over 0.9 (its span and length as the boxes
+  // see them), within the boxes' margin.
+  const sim::AircraftType& type = c.scenario.departure_aircraft;
+  const double size = std::max(type.length_m, type.span_m);
+  ASSERT_GT(r.pipeline.smoothed.back().size_m, 0.0);
+  EXPECT_GT(r.pipeline.smoothed.back().size_m, 0.9 * size);
+  EXPECT_LT(r.pipeline.smoothed.back().size_m, 1.35 * size);
+  EXPECT_GT(r.raw.measured_size_m, 0.9 * size);
+  EXPECT_LT(r.raw.measured_size_m, 1.35 * size);
 }
 
 // A copy of the master clip (and, unless told otherwise, its sidecar) in a

@@ -14,7 +14,7 @@ namespace deptrack::fusion {
 
 std::string FusedCsvHeader() {
   return "utc,e_m,n_m,u_m,lat_deg,lon_deg,h_ellipsoid_m,along_m,cross_m,height_above_runway_m,"
-         "sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,segment,cameras,status";
+         "sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,segment,cameras,status,size_m";
 }
 
 std::vector<bool> StereoSupported(const std::vector<FusedState>& states, double window_s) {
@@ -65,11 +65,12 @@ std::string FusedCsv(const std::vector<FusedState>& states, const geo::LocalFram
     // Same precision as the points CSV: millimetres, 1e-9 degrees.
     out += fmt::format(
         "{},{:.3f},{:.3f},{:.3f},{:.9f},{:.9f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},"
-        "{:.3f},{:.3f},{:.3f},{},{},{}\n",
+        "{:.3f},{:.3f},{:.3f},{},{},{},{}\n",
         FormatUtc(s.t, base), p.x(), p.y(), p.z(), lla.lat_deg, lla.lon_deg, lla.h_ellipsoid_m,
         rc.along_m, rc.cross_m, rc.height_m, sigma(0), sigma(1), sigma(2), s.v_enu_mps.x(),
         s.v_enu_mps.y(), s.v_enu_mps.z(), s.segment, s.cameras,
-        stereo[k] ? std::string(kind) : mono);
+        stereo[k] ? std::string(kind) : mono,
+        s.size_m > 0 ? fmt::format("{:.1f}", s.size_m) : std::string());
   }
   return out;
 }

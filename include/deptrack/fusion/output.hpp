@@ -2,7 +2,7 @@
 // The fused-track CSV: one row per filtered (or smoothed) state, header
 //   utc,e_m,n_m,u_m,lat_deg,lon_deg,h_ellipsoid_m,along_m,cross_m,
 //   height_above_runway_m,sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,
-//   segment,cameras,status
+//   segment,cameras,status,size_m
 // The position columns are those of the triangulated points CSV
 // (triangulate/output.hpp): ENU about the site origin, WGS-84 latitude,
 // longitude and ellipsoidal height, and the runway frame (along from the
