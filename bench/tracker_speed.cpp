@@ -3,10 +3,14 @@
 // search, tracking a large slow target (a near aircraft, 150 / 350 px wide,
 // creeping 0.2 px per frame: the silhouette path), and acquisition
 // (searching the start region, nothing there; this includes the background
-// model). Rendering the frames is not timed.
+// model). Rendering the frames is not timed. The multi_ variants run the
+// MultiTracker the pipeline runs (max_tracks trackers per camera, default
+// 3): one follows the target while the next looks for another and the
+// third keeps its background model.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <memory>
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
@@ -130,6 +134,47 @@ void BM_Track(benchmark::State& state, cv::Size size, bool full_frame, double se
       frames > 0 ? static_cast<double>(detected) / static_cast<double>(frames) : 0.0;
 }
 
+void BM_MultiTrack(benchmark::State& state, cv::Size size, double semi_major_px = 12,
+                   double semi_minor_px = 4, double speed_px = 1.5) {
+  Movie movie(size, true, semi_major_px, semi_minor_px, speed_px);
+  const auto options = Options(size, false);
+  const deptrack::camera::ImageSize image{size.width, size.height};
+  auto tracker = std::make_unique<track::MultiTracker>(image, options);
+  const auto acquire = [&] {
+    for (int i = 0; i < 200 && tracker->tracking() == 0; ++i) tracker->Process(movie.Next());
+  };
+  acquire();
+  std::int64_t detected = 0, frames = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    if (!movie.inside() || tracker->tracking() == 0) {
+      movie.Restart();
+      tracker = std::make_unique<track::MultiTracker>(image, options);
+      acquire();
+    }
+    const video::Frame f = movie.Next();
+    state.ResumeTiming();
+    const auto obs = tracker->Process(f);
+    benchmark::DoNotOptimize(obs);
+    ++frames;
+    for (const auto& o : obs) detected += o.state == deptrack::io::DetectionState::kDetected;
+  }
+  state.counters["detected_fraction"] =
+      frames > 0 ? static_cast<double>(detected) / static_cast<double>(frames) : 0.0;
+  state.counters["max_tracks"] = options.max_tracks;
+}
+
+void BM_MultiAcquire(benchmark::State& state, cv::Size size) {
+  Movie movie(size, false);
+  track::MultiTracker tracker({size.width, size.height}, Options(size, false));
+  for (auto _ : state) {
+    state.PauseTiming();
+    const video::Frame f = movie.Next();
+    state.ResumeTiming();
+    benchmark::DoNotOptimize(tracker.Process(f));
+  }
+}
+
 void BM_Acquire(benchmark::State& state, cv::Size size, bool background = true) {
   Movie movie(size, false);
   auto options = Options(size, false);
@@ -154,6 +199,18 @@ BENCHMARK_CAPTURE(BM_Track, full_frame_1920x1080, cv::Size(1920, 1080), true)
 BENCHMARK_CAPTURE(BM_Track, large_slow_640x480, cv::Size(640, 480), false, 75.0, 15.0, 0.2)
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Track, large_slow_1920x1080, cv::Size(1920, 1080), false, 175.0, 35.0, 0.2)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MultiTrack, multi_window_640x480, cv::Size(640, 480))
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MultiTrack, multi_window_1920x1080, cv::Size(1920, 1080))
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MultiTrack, multi_large_slow_640x480, cv::Size(640, 480), 75.0, 15.0, 0.2)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MultiTrack, multi_large_slow_1920x1080, cv::Size(1920, 1080), 175.0, 35.0, 0.2)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MultiAcquire, multi_start_region_640x480, cv::Size(640, 480))
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MultiAcquire, multi_start_region_1920x1080, cv::Size(1920, 1080))
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Acquire, start_region_640x480, cv::Size(640, 480))
     ->Unit(benchmark::kMicrosecond);
