@@ -910,6 +910,43 @@ TEST(Systematic, CentroidOffsetBoundLiesAlongTheVelocityAndScalesWithTheSize) {
   EXPECT_NE(bad.Validate().find("along_fraction"), std::string::npos);
 }
 
+TEST(Systematic, TheRawPointsSizeComesFromTheDeparturesBoxesOnly) {
+  // Two tracks of one camera at the same stamps: the departure's (fused,
+  // 80 px = 40 m) and another object's the fusion left (fused = 0, 400 px).
+  camera::PinholeParams pp;
+  pp.focal_px = 2000.0;
+  pp.principal_point_px = {960, 540};
+  const camera::Pinhole cam(pp);
+  const std::vector<const camera::Camera*> cams = {&cam};
+  std::vector<PointRow> rows;
+  io::Track2d track;
+  track.camera = "master";
+  for (int k = 0; k < 20; ++k) {
+    const TimeNs t = (1000 + k) * (kNsPerSecond / 10);
+    PointRow row;
+    row.t = t;
+    row.cameras = {"master", "remote"};
+    Estimate e;
+    e.p_enu_m = Eigen::Vector3d(0.0, 1000.0, 0.0);
+    e.has_covariance = true;
+    e.status = Status::kOk;
+    row.estimate = e;
+    rows.push_back(row);
+    for (const auto& [px, fused] : {std::pair{400, 0}, std::pair{80, 1}}) {
+      io::Observation2d o;
+      o.t = t;
+      o.state = io::DetectionState::kDetected;
+      o.bbox = {100, 100, px, px / 4};
+      o.fused = fused;
+      track.obs.push_back(o);
+    }
+  }
+  EXPECT_NEAR(MeasuredSizeM(rows, {track}, cams), 40.25 / 0.9, 1e-9);
+  // Without boxes: not measured.
+  for (io::Observation2d& o : track.obs) o.bbox = {};
+  EXPECT_EQ(MeasuredSizeM(rows, {track}, cams), 0.0);
+}
+
 TEST(Systematic, SizeFromTheDetectionsBoxesIsTheirNinetiethPercentileExtent) {
   camera::PinholeParams pp;
   pp.focal_px = 2000.0;

@@ -35,7 +35,9 @@ double MeasuredSizeM(const std::vector<PointRow>& rows, const std::vector<io::Tr
   for (std::size_t c = 0; c < tracks.size() && c < cameras.size(); ++c) {
     std::vector<const io::Observation2d*> boxed;
     for (const io::Observation2d& o : tracks[c].obs) {
-      if (o.state == io::DetectionState::kDetected && !o.bbox.empty()) boxed.push_back(&o);
+      // Only the departure's (not another object's at the same stamp).
+      if (o.state == io::DetectionState::kDetected && !o.bbox.empty() && o.fused != 0)
+        boxed.push_back(&o);
     }
     std::sort(boxed.begin(), boxed.end(),
               [](const io::Observation2d* a, const io::Observation2d* b) { return a->t < b->t; });
