@@ -131,7 +131,6 @@ class SystematicModel {
   Eigen::Matrix3d Covariance(const Eigen::Vector3d& p_enu_m, const Eigen::Vector3d& v_enu_mps,
                              const std::vector<ViewWeight>& views,
                              double measured_size_m = 0.0) const;
-  const CentroidOffset& centroid_offset() const { return offset_; }
   // Views of every camera that sees p (in front, inside its image), equal
   // weights.
   std::vector<ViewWeight> ViewsSeeing(const Eigen::Vector3d& p_enu_m) const;
