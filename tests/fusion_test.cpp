@@ -153,6 +153,46 @@ TEST(Fusion, ACameraLockedOutRestartsOnATrackBothCamerasSupport) {
   EXPECT_GT(late, 100);
 }
 
+TEST(Fusion, AFewBiasedDetectionsOfOneCameraDoNotRestartTheTrackTheOtherSupports) {
+  // 20 s in, the remote camera's detections go 6 px off (12 sigma: its
+  // tracker latched onto a compression artefact beside the aircraft) for
+  // 1.15 s, then it has none for 3 s. Its gated measurements lock it out,
+  // and the next paired with the master's starts a candidate some 20 m
+  // along the master's ray (3.3 m per pixel of disparity there); the
+  // remote's one or two later detections cannot confirm it, so the live
+  // track (the master's alone meanwhile) is kept, and the remote's good
+  // detections rejoin it.
+  const KokcRun& run = SharedRun();
+  const TimeNs from = run.Measurements().front().t + FromSeconds(20.0);
+  const TimeNs bias_until = from + FromSeconds(1.15);
+  const TimeNs gap_until = bias_until + FromSeconds(3.0);
+  std::vector<PixelMeasurement> m;
+  for (PixelMeasurement x : run.Measurements()) {
+    if (x.camera == 1 && x.t >= from && x.t < gap_until) {
+      if (x.t >= bias_until) continue;
+      x.px.x() += 6.0;
+    }
+    m.push_back(x);
+  }
+  const auto max_error = [&](const FusionResult& r) {
+    double e = 0.0;
+    for (const auto& s : r.smoothed) e = std::max(e, (s.p_enu_m - run.Truth(s.t)).norm());
+    return e;
+  };
+  const FusionResult res = FuseOffline(run.ptrs(), run.names, m, FilterOptions{});
+  EXPECT_EQ(res.stats.one_camera_restarts, 0);
+  EXPECT_GE(res.stats.candidates_dropped, 1);
+  EXPECT_EQ(res.stats.segments, 1);
+  EXPECT_LT(max_error(res), 3.0);
+  // Taking the fresh start at once (the candidate confirmed by its own two
+  // samples) starts a segment on the biased pair.
+  FilterOptions at_once;
+  at_once.restart_confirm_hits = 1;
+  const FusionResult bad = FuseOffline(run.ptrs(), run.names, m, at_once);
+  EXPECT_GE(bad.stats.one_camera_restarts, 1);
+  EXPECT_GT(max_error(bad), 8.0);
+}
+
 TEST(Fusion, SmoothedTrackIsFarBetterThanRawTriangulation) {
   const KokcRun& run = SharedRun();
   ASSERT_GT(run.tracks[0].obs.size(), 300u);
@@ -589,6 +629,56 @@ TEST(Kalman, UpdateGatesOnTheMahalanobisDistanceOfTheInnovation) {
   EXPECT_EQ(kalman::Update(x, p, Eigen::Vector2d(2, 0), Eigen::Vector2d(0, 0), jac, half, 4.0),
             4.0);
   EXPECT_NE(x, Eigen::VectorXd(Eigen::Vector2d(0, 0)));
+}
+
+TEST(Kalman, TheIteratedUpdateReachesTheIntersectionOneLinearStepStopsShortOf) {
+  // The master camera alone has fixed the aircraft's bearing: the prior is
+  // 1 m across the master's ray and 400 m along it, centred 600 m beyond
+  // the aircraft. One noiseless remote pixel then fixes the range. Range
+  // enters the remote's pixel as 1/range, so one linearised step stops short
+  // and claims a small covariance there; relinearising reaches the point.
+  const KokcRun& run = SharedRun();
+  const Eigen::Vector3d truth = run.Truth(run.Measurements().front().t + FromSeconds(20.0));
+  const Eigen::Vector3d master = run.cams[0].params().position_enu_m;
+  const Eigen::Vector3d ray = (truth - master).normalized();
+  Eigen::VectorXd x0 = Eigen::VectorXd::Zero(6);
+  x0.head<3>() = truth + 600.0 * ray;
+  Eigen::MatrixXd p0 = Eigen::MatrixXd::Identity(6, 6) * 100.0;
+  p0.block<3, 3>(0, 0) =
+      Eigen::Matrix3d::Identity() + (400.0 * 400.0 - 1.0) * ray * ray.transpose();
+  const camera::Camera& remote = run.cams[1];
+  const kalman::MeasurementModel model =
+      [&](const Eigen::VectorXd& x) -> std::optional<kalman::Linearisation> {
+    const auto h = remote.Project(x.head<3>());
+    if (!h) return std::nullopt;
+    kalman::Linearisation lin{*h, Eigen::MatrixXd::Zero(2, 6)};
+    lin.jac.leftCols<3>() = remote.ProjectionJacobian(x.head<3>());
+    return lin;
+  };
+  const Eigen::Vector2d z = *remote.Project(truth);
+  const Eigen::MatrixXd r = 0.25 * Eigen::MatrixXd::Identity(2, 2);
+  const auto solve = [&](int iterations) {
+    Eigen::VectorXd x = x0;
+    Eigen::MatrixXd p = p0;
+    const double d2 = kalman::IteratedUpdate(x, p, z, model, r, 0.0, iterations);
+    EXPECT_TRUE(std::isfinite(d2));
+    const Eigen::Vector3d e = x.head<3>() - truth;
+    return std::pair{e.norm(), std::sqrt(e.dot(p.block<3, 3>(0, 0).ldlt().solve(e)))};
+  };
+  const auto [ekf_error, ekf_sigmas] = solve(1);
+  const auto [iekf_error, iekf_sigmas] = solve(8);
+  EXPECT_GT(ekf_error, 50.0);
+  EXPECT_GT(ekf_sigmas, 10.0);  // far outside the covariance it claims
+  EXPECT_LT(iekf_error, 2.0);
+  EXPECT_LT(iekf_sigmas, 3.0);
+  // Undefined at the prior (behind the camera): no update.
+  Eigen::VectorXd x = x0;
+  Eigen::MatrixXd p = p0;
+  const kalman::MeasurementModel nowhere = [](const Eigen::VectorXd&) {
+    return std::optional<kalman::Linearisation>{};
+  };
+  EXPECT_TRUE(std::isinf(kalman::IteratedUpdate(x, p, z, nowhere, r)));
+  EXPECT_EQ(x, x0);
 }
 
 TEST(Fusion, GateAcceptsJustInsideAndRejectsJustOutsideTheChiSquareThreshold) {

@@ -58,6 +58,12 @@ std::string FilterOptions::Validate() const {
   if (!Positive(accel_psd)) return fmt::format("accel_psd must be > 0 m²/s³ (is {})", accel_psd);
   if (!Positive(jerk_psd)) return fmt::format("jerk_psd must be > 0 m²/s⁵ (is {})", jerk_psd);
   if (!(gate_chi2 > 0.0)) return fmt::format("gate_chi2 must be > 0 (is {})", gate_chi2);
+  if (restart_confirm_hits < 1)
+    return fmt::format("restart_confirm_hits must be >= 1 (is {})", restart_confirm_hits);
+  if (!Positive(restart_window_s))
+    return fmt::format("restart_window_s must be > 0 s (is {})", restart_window_s);
+  if (update_iterations < 1)
+    return fmt::format("update_iterations must be >= 1 (is {})", update_iterations);
   if (max_consecutive_gated < 1)
     return fmt::format("max_consecutive_gated must be >= 1 (is {})", max_consecutive_gated);
   if (!Positive(max_coast_s)) return fmt::format("max_coast_s must be > 0 s (is {})", max_coast_s);
@@ -100,14 +106,19 @@ std::optional<FusedState> StereoFilter::Current() const {
 
 FusedState StereoFilter::MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p,
                                    TimeNs t) const {
+  return MakeState(x, p, t, size_.SizeM(), segment_);
+}
+
+FusedState StereoFilter::MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t,
+                                   double size_m, int segment) const {
   FusedState s;
   s.t = t;
   s.p_enu_m = x.head<3>();
   s.v_enu_mps = x.segment<3>(3);
-  s.size_m = size_.SizeM();
+  s.size_m = size_m;
   s.p_cov_m2 = p.block<3, 3>(0, 0) + SystematicCovariance(s.p_enu_m, s.v_enu_mps, s.size_m);
   s.v_cov = p.block<3, 3>(3, 3);
-  s.segment = segment_;
+  s.segment = segment;
   return s;
 }
 
@@ -119,6 +130,7 @@ Eigen::Matrix3d StereoFilter::SystematicCovariance(const Eigen::Vector3d& p,
 
 void StereoFilter::EndTrack() {
   tracking_ = false;
+  candidate_.reset();
   ++stats_.resets;
   std::fill(gated_streak_.begin(), gated_streak_.end(), 0);
   gated_streak_all_ = 0;
@@ -127,24 +139,27 @@ void StereoFilter::EndTrack() {
 std::size_t StereoFilter::Restart(std::optional<TimeNs> discard_from) {
   std::size_t dropped = 0;
   if (tracking_) {
-    if (discard_from) {
-      while (!filtered_.empty() && filtered_.back().segment == segment_ &&
-             filtered_.back().t >= *discard_from) {
-        filtered_.pop_back();
-        steps_.pop_back();
-        ++dropped;
-      }
-      // A segment dropped whole leaves no gap in the numbering.
-      if (filtered_.empty() || filtered_.back().segment != segment_) --segment_;
-    }
+    if (discard_from) dropped = DropLiveStatesFrom(*discard_from);
     EndTrack();
   }
   buffer_.clear();
+  return dropped;
+}
+
+std::size_t StereoFilter::DropLiveStatesFrom(TimeNs t) {
+  std::size_t dropped = 0;
+  while (!filtered_.empty() && filtered_.back().segment == segment_ && filtered_.back().t >= t) {
+    filtered_.pop_back();
+    steps_.pop_back();
+    ++dropped;
+  }
+  // A segment dropped whole leaves no gap in the numbering.
+  if (filtered_.empty() || filtered_.back().segment != segment_) --segment_;
   stats_.discarded += static_cast<std::int64_t>(dropped);
   return dropped;
 }
 
-bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
+std::optional<StereoFilter::Start> StereoFilter::FreshStart(const PixelMeasurement& m) const {
   // The newest sample is m; every other camera's latest sample is no later.
   // Triangulate at that other sample's time t_o, m's camera interpolated to
   // t_o between its previous sample and m when they bracket t_o closely
@@ -186,44 +201,139 @@ bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
     // detection paired with the aircraft is off the epipolar line.)
     if (!e.ok() || !e.has_covariance || e.intersection_angle_deg < opts_.init_min_angle_deg)
       continue;
-    // A new segment at t_o: position and its covariance from the
-    // triangulation, velocity (and acceleration) from the broad prior.
-    const TimeNs t0 = interpolated ? other->t : m.t;
-    ++segment_;
-    ++stats_.segments;
-    size_ = {};
-    segment_size_m_.resize(static_cast<std::size_t>(segment_) + 1);
-    segment_size_m_.back() = 0.0;
-    stats_.initialised_with += interpolated ? 3 : 2;
-    x_ = Eigen::VectorXd::Zero(n_);
-    x_.head<3>() = e.p_enu_m;
-    p_ = Eigen::MatrixXd::Zero(n_, n_);
-    p_.block<3, 3>(0, 0) = e.covariance_enu_m2;
-    p_.block<3, 3>(3, 3) =
+    // Position and its covariance from the triangulation, velocity (and
+    // acceleration) from the broad prior.
+    Start st;
+    st.t = interpolated ? other->t : m.t;
+    st.camera_a = static_cast<int>(c);
+    st.camera_b = m.camera;
+    st.consumed = interpolated ? 3 : 2;
+    st.x = Eigen::VectorXd::Zero(n_);
+    st.x.head<3>() = e.p_enu_m;
+    st.p = Eigen::MatrixXd::Zero(n_, n_);
+    st.p.block<3, 3>(0, 0) = e.covariance_enu_m2;
+    st.p.block<3, 3>(3, 3) =
         opts_.init_velocity_sigma_mps * opts_.init_velocity_sigma_mps * Eigen::Matrix3d::Identity();
     if (n_ == 9) {
-      p_.block<3, 3>(6, 6) =
+      st.p.block<3, 3>(6, 6) =
           opts_.init_accel_sigma_mps2 * opts_.init_accel_sigma_mps2 * Eigen::Matrix3d::Identity();
     }
-    kalman::Step step;
-    step.t = t0;
-    step.first = true;
-    step.x_pred = step.x_filt = x_;
-    step.p_pred = step.p_filt = p_;
-    step.transition = Eigen::MatrixXd::Identity(n_, n_);
-    steps_.push_back(std::move(step));
-    FusedState s = MakeState(x_, p_, t0);
-    s.n_updates = 2;
-    AddName(s.cameras, names_[c]);
-    AddName(s.cameras, names_[m.camera]);
-    filtered_.push_back(s);
-    tracking_ = true;
-    buffer_.clear();
-    std::fill(gated_streak_.begin(), gated_streak_.end(), 0);
-    gated_streak_all_ = 0;
-    return true;
+    return st;
   }
-  return false;
+  return std::nullopt;
+}
+
+namespace {
+
+kalman::Step FirstStep(TimeNs t, const Eigen::VectorXd& x, const Eigen::MatrixXd& p) {
+  kalman::Step step;
+  step.t = t;
+  step.first = true;
+  step.x_pred = step.x_filt = x;
+  step.p_pred = step.p_filt = p;
+  step.transition = Eigen::MatrixXd::Identity(x.size(), x.size());
+  return step;
+}
+
+}  // namespace
+
+void StereoFilter::BeginSegment(const Start& st) {
+  ++segment_;
+  ++stats_.segments;
+  size_ = {};
+  segment_size_m_.resize(static_cast<std::size_t>(segment_) + 1);
+  segment_size_m_.back() = 0.0;
+  stats_.initialised_with += st.consumed;
+  x_ = st.x;
+  p_ = st.p;
+  steps_.push_back(FirstStep(st.t, x_, p_));
+  FusedState s = MakeState(x_, p_, st.t);
+  s.n_updates = 2;
+  AddName(s.cameras, names_[st.camera_a]);
+  AddName(s.cameras, names_[st.camera_b]);
+  filtered_.push_back(s);
+  tracking_ = true;
+  buffer_.clear();
+  std::fill(gated_streak_.begin(), gated_streak_.end(), 0);
+  gated_streak_all_ = 0;
+}
+
+bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
+  const std::optional<Start> st = FreshStart(m);
+  if (st) BeginSegment(*st);
+  return st.has_value();
+}
+
+StereoFilter::Proposal StereoFilter::Propose(const Eigen::VectorXd& x0, const Eigen::MatrixXd& p0,
+                                             TimeNs t_last, const PixelMeasurement& m) const {
+  // Predict to m.t (a new step), or update the last step again when m has
+  // its time stamp (another camera's frame at the same instant).
+  Proposal pr;
+  pr.new_step = m.t > t_last;
+  pr.x = x0;
+  pr.p = p0;
+  if (pr.new_step) {
+    const double dt = ToSeconds(m.t - t_last);
+    pr.f = kalman::Transition(opts_.model, dt);
+    const double psd =
+        opts_.model == MotionModel::kConstantVelocity ? opts_.accel_psd : opts_.jerk_psd;
+    pr.x = pr.f * x0;
+    pr.p = pr.f * p0 * pr.f.transpose() + kalman::ProcessNoise(opts_.model, dt, psd);
+  }
+  pr.x_pred = pr.x;
+  pr.p_pred = pr.p;
+
+  const camera::Camera& cam = *cameras_[m.camera];
+  const kalman::MeasurementModel model =
+      [&](const Eigen::VectorXd& xi) -> std::optional<kalman::Linearisation> {
+    const Eigen::Vector3d pos = xi.head<3>();
+    std::optional<Eigen::Vector2d> h = cam.Project(pos);
+    if (!h) return std::nullopt;
+    // A known type: predict the silhouette's centroid, not the reference
+    // point (only once the velocity, hence the heading, is known).
+    if (opts_.centroid_model && xi.segment<3>(3).norm() >= kMinCentroidModelSpeedMps) {
+      if (const auto o = opts_.centroid_model->OffsetPx(cam, pos, xi.segment<3>(3))) *h += *o;
+    }
+    kalman::Linearisation lin{*h, Eigen::MatrixXd::Zero(2, n_)};
+    lin.jac.leftCols<3>() = cam.ProjectionJacobian(pos);
+    return lin;
+  };
+  const Eigen::MatrixXd r = m.sigma_px * m.sigma_px * Eigen::Matrix2d::Identity();
+  const double d2 =
+      kalman::IteratedUpdate(pr.x, pr.p, m.px, model, r, opts_.gate_chi2, opts_.update_iterations);
+  pr.accepted = d2 <= opts_.gate_chi2;
+  return pr;
+}
+
+void StereoFilter::Record(const Proposal& pr, const PixelMeasurement& m,
+                          std::vector<kalman::Step>& steps, std::vector<FusedState>& filtered,
+                          triangulate::SizeEstimate& size, int segment) const {
+  size.Add(triangulate::SizeEstimate::ExtentM(*cameras_[m.camera], pr.x.head<3>(), m.extent_px));
+  if (pr.new_step) {
+    kalman::Step step;
+    step.t = m.t;
+    step.first = false;
+    step.x_pred = pr.x_pred;
+    step.p_pred = pr.p_pred;
+    step.x_filt = pr.x;
+    step.p_filt = pr.p;
+    step.transition = pr.f;
+    steps.push_back(std::move(step));
+    FusedState s = MakeState(pr.x, pr.p, m.t, size.SizeM(), segment);
+    s.n_updates = 1;
+    s.cameras = names_[m.camera];
+    filtered.push_back(std::move(s));
+  } else {
+    steps.back().x_filt = pr.x;
+    steps.back().p_filt = pr.p;
+    FusedState& s = filtered.back();
+    const int n_updates = s.n_updates + 1;
+    std::string cams = s.cameras;
+    s = MakeState(pr.x, pr.p, m.t, size.SizeM(), segment);
+    s.n_updates = n_updates;
+    AddName(cams, names_[m.camera]);
+    s.cameras = std::move(cams);
+  }
 }
 
 Outcome StereoFilter::Add(const PixelMeasurement& m) {
@@ -261,49 +371,16 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
     return ok ? Outcome::kInitialised : Outcome::kBuffered;
   }
 
-  const kalman::Step& last = steps_.back();
-  if (ToSeconds(m.t - last.t) > opts_.max_coast_s) {
+  if (ToSeconds(m.t - steps_.back().t) > opts_.max_coast_s) {
     EndTrack();
     buffer_.clear();  // everything in it is older than the coast limit
     buffer();
     return Outcome::kReset;
   }
+  if (StepCandidate(m)) return Outcome::kReset;
 
-  // Predict to m.t (a new step), or update the current step again when m
-  // has the same time stamp (another camera's frame at the same instant).
-  const bool new_step = m.t > last.t;
-  Eigen::VectorXd x = x_;
-  Eigen::MatrixXd p = p_;
-  Eigen::MatrixXd f;
-  if (new_step) {
-    const double dt = ToSeconds(m.t - last.t);
-    f = kalman::Transition(opts_.model, dt);
-    const double psd =
-        opts_.model == MotionModel::kConstantVelocity ? opts_.accel_psd : opts_.jerk_psd;
-    x = f * x_;
-    p = f * p_ * f.transpose() + kalman::ProcessNoise(opts_.model, dt, psd);
-  }
-  const Eigen::VectorXd x_pred = x;
-  const Eigen::MatrixXd p_pred = p;
-
-  const camera::Camera& cam = *cameras_[m.camera];
-  const Eigen::Vector3d pos = x.head<3>();
-  std::optional<Eigen::Vector2d> h = cam.Project(pos);
-  // A known type: predict the silhouette's centroid, not the reference
-  // point (only once the velocity, hence the heading, is known).
-  if (h && opts_.centroid_model && x.segment<3>(3).norm() >= kMinCentroidModelSpeedMps) {
-    if (const auto o = opts_.centroid_model->OffsetPx(cam, pos, x.segment<3>(3))) *h += *o;
-  }
-  bool accepted = false;
-  if (h) {
-    Eigen::MatrixXd jac = Eigen::MatrixXd::Zero(2, n_);
-    jac.leftCols<3>() = cam.ProjectionJacobian(pos);
-    const Eigen::MatrixXd r = m.sigma_px * m.sigma_px * Eigen::Matrix2d::Identity();
-    const double d2 = kalman::Update(x, p, m.px, *h, jac, r, opts_.gate_chi2);
-    accepted = d2 <= opts_.gate_chi2;
-  }
-
-  if (!accepted) {
+  const Proposal pr = Propose(x_, p_, steps_.back().t, m);
+  if (!pr.accepted) {
     ++stats_.gated;
     ++gated_streak_[m.camera];
     ++gated_streak_all_;
@@ -318,7 +395,7 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
       TryInitialise(m);
       return Outcome::kReset;
     }
-    if (RestartOnBothCameras(m)) return Outcome::kReset;
+    ProposeRestart(m);
     return Outcome::kGated;
   }
 
@@ -326,36 +403,16 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
   gated_streak_[m.camera] = 0;
   gated_streak_all_ = 0;
   buffer();  // the latest accepted samples: a restart pairs with them
-  x_ = x;
-  p_ = p;
-  size_.Add(triangulate::SizeEstimate::ExtentM(cam, x.head<3>(), m.extent_px));
+  x_ = pr.x;
+  p_ = pr.p;
+  Record(pr, m, steps_, filtered_, size_, segment_);
   segment_size_m_[static_cast<std::size_t>(segment_)] = size_.SizeM();
-  if (new_step) {
-    kalman::Step step;
-    step.t = m.t;
-    step.first = false;
-    step.x_pred = x_pred;
-    step.p_pred = p_pred;
-    step.x_filt = x;
-    step.p_filt = p;
-    step.transition = std::move(f);
-    steps_.push_back(std::move(step));
-    FusedState s = MakeState(x, p, m.t);
-    s.n_updates = 1;
-    s.cameras = names_[m.camera];
-    filtered_.push_back(std::move(s));
-  } else {
-    steps_.back().x_filt = x;
-    steps_.back().p_filt = p;
-    FusedState& s = filtered_.back();
-    const int n_updates = s.n_updates + 1;
-    std::string cams = s.cameras;
-    s = MakeState(x, p, m.t);
-    s.n_updates = n_updates;
-    AddName(cams, names_[m.camera]);
-    s.cameras = std::move(cams);
+  if (candidate_ && !LockedOut()) {
+    // Every camera supports the live track again: it is kept.
+    candidate_.reset();
+    ++stats_.candidates_dropped;
   }
-  if (RestartOnBothCameras(m)) return Outcome::kReset;
+  ProposeRestart(m);
   return Outcome::kAccepted;
 }
 
@@ -363,19 +420,75 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
 // accepted: the track follows that other camera alone (a wrong start, an
 // early bad triangulation). A track both cameras support is preferred: when
 // m and another camera's latest sample are of one point (a consistent fresh
-// triangulation), start again from them. Tried on each measurement of
-// either camera: frames are not synchronised, so only one of the two finds
-// its partner close enough in time.
-bool StereoFilter::RestartOnBothCameras(const PixelMeasurement& m) {
+// triangulation), a candidate starts from them. Tried on each measurement
+// of either camera: frames are not synchronised, so only one of the two
+// finds its partner close enough in time.
+bool StereoFilter::LockedOut() const {
   const bool locked_out = std::any_of(gated_streak_.begin(), gated_streak_.end(),
                                       [&](int s) { return s >= opts_.max_consecutive_gated; });
   const bool accepted =
       std::any_of(gated_streak_.begin(), gated_streak_.end(), [](int s) { return s == 0; });
-  // A successful start ends the old segment (it counts as a reset); a
-  // failed one leaves the track as it was.
-  if (!locked_out || !accepted || !TryInitialise(m)) return false;
-  ++stats_.resets;
+  return locked_out && accepted;
+}
+
+void StereoFilter::ProposeRestart(const PixelMeasurement& m) {
+  if (candidate_ || !LockedOut()) return;
+  const std::optional<Start> st = FreshStart(m);
+  if (!st) return;
+  Candidate c;
+  c.x = st->x;
+  c.p = st->p;
+  c.t0 = st->t;
+  c.consumed = st->consumed;
+  c.steps.push_back(FirstStep(st->t, st->x, st->p));
+  FusedState s = MakeState(st->x, st->p, st->t, 0.0, segment_ + 1);
+  s.n_updates = 2;
+  AddName(s.cameras, names_[st->camera_a]);
+  AddName(s.cameras, names_[st->camera_b]);
+  c.filtered.push_back(std::move(s));
+  c.accepted.assign(cameras_.size(), 0);
+  ++c.accepted[static_cast<std::size_t>(st->camera_a)];
+  ++c.accepted[static_cast<std::size_t>(st->camera_b)];
+  candidate_ = std::move(c);
+}
+
+bool StereoFilter::StepCandidate(const PixelMeasurement& m) {
+  if (!candidate_) return false;
+  Candidate& c = *candidate_;
+  if (ToSeconds(m.t - c.t0) > opts_.restart_window_s) {
+    candidate_.reset();
+    ++stats_.candidates_dropped;
+    return false;
+  }
+  const Proposal pr = Propose(c.x, c.p, c.steps.back().t, m);
+  if (!pr.accepted) return false;
+  c.x = pr.x;
+  c.p = pr.p;
+  ++c.accepted[static_cast<std::size_t>(m.camera)];
+  Record(pr, m, c.steps, c.filtered, c.size, segment_ + 1);
+  if (std::any_of(c.accepted.begin(), c.accepted.end(),
+                  [&](int n) { return n < opts_.restart_confirm_hits; }))
+    return false;
+
+  // Confirmed: the live track's states since the candidate's start were
+  // of one camera alone; the candidate's replace them as a new segment.
+  Candidate confirmed = std::move(c);
+  DropLiveStatesFrom(confirmed.t0);
+  EndTrack();
   ++stats_.one_camera_restarts;
+  ++segment_;
+  ++stats_.segments;
+  stats_.initialised_with += confirmed.consumed;
+  segment_size_m_.resize(static_cast<std::size_t>(segment_) + 1);
+  segment_size_m_.back() = confirmed.size.SizeM();
+  for (FusedState& s : confirmed.filtered) s.segment = segment_;
+  for (kalman::Step& st : confirmed.steps) steps_.push_back(std::move(st));
+  for (FusedState& s : confirmed.filtered) filtered_.push_back(std::move(s));
+  x_ = std::move(confirmed.x);
+  p_ = std::move(confirmed.p);
+  size_ = confirmed.size;
+  tracking_ = true;
+  buffer_.clear();
   return true;
 }
 

@@ -3,6 +3,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <cassert>
+#include <limits>
+#include <optional>
 
 #include "deptrack/fusion/filter.hpp"
 
@@ -61,6 +63,64 @@ double Update(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
   const Eigen::MatrixXd k = llt.solve(pht.transpose()).transpose();  // P Hᵀ S⁻¹
   x += k * nu;
   // Joseph form: stays symmetric positive definite with an imperfect gain.
+  const Eigen::MatrixXd ikh = Eigen::MatrixXd::Identity(x.size(), x.size()) - k * jac;
+  p = ikh * p * ikh.transpose() + k * r * k.transpose();
+  p = 0.5 * (p + p.transpose()).eval();
+  return d2;
+}
+
+double IteratedUpdate(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
+                      const MeasurementModel& model, const Eigen::MatrixXd& r, double gate,
+                      int max_iterations, double tolerance) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const Eigen::VectorXd x0 = x;
+  std::optional<Linearisation> lin = model(x0);
+  if (!lin) return kInf;
+  const Eigen::LLT<Eigen::MatrixXd> llt_r(r);
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt_p(p);
+  if (llt_r.info() != Eigen::Success || ldlt_p.info() != Eigen::Success) return kInf;
+  // The Gauss-Newton objective: measurement misfit plus distance from the prior.
+  const auto cost = [&](const Eigen::VectorXd& xi, const Eigen::VectorXd& h) {
+    const Eigen::VectorXd nu = z - h;
+    const Eigen::VectorXd dx = xi - x0;
+    return nu.dot(llt_r.solve(nu)) + dx.dot(ldlt_p.solve(dx));
+  };
+  double d2 = kInf;
+  Eigen::VectorXd xi = x0;  // the current iterate, linearised by lin
+  double cost_i = kInf;
+  Eigen::MatrixXd k;
+  Eigen::MatrixXd jac;
+  for (int it = 0; it < std::max(max_iterations, 1); ++it) {
+    const Eigen::MatrixXd pht = p * lin->jac.transpose();
+    const Eigen::LLT<Eigen::MatrixXd> llt(lin->jac * pht + r);
+    if (llt.info() != Eigen::Success) {
+      if (it == 0) return kInf;
+      break;
+    }
+    if (it == 0) {
+      const Eigen::VectorXd nu = z - lin->h;
+      d2 = nu.dot(llt.solve(nu));
+      if (gate > 0.0 && !(d2 <= gate)) return d2;
+      cost_i = cost(x0, lin->h);
+    }
+    const Eigen::MatrixXd ki = llt.solve(pht.transpose()).transpose();  // P Hᵀ S⁻¹
+    const Eigen::VectorXd xn = x0 + ki * (z - lin->h - lin->jac * (x0 - xi));
+    const double step = (xn - xi).norm();
+    std::optional<Linearisation> next = model(xn);
+    // The first step is the extended Kalman filter's and is always taken.
+    // A later one is kept only when it stays in the model's domain and
+    // lowers the objective (Gauss-Newton can overshoot).
+    const double cost_n = next ? cost(xn, next->h) : kInf;
+    if (it > 0 && !(cost_n < cost_i)) break;
+    xi = xn;
+    cost_i = cost_n;
+    k = ki;
+    jac = lin->jac;
+    if (!next || step < tolerance) break;
+    lin = std::move(next);
+  }
+  x = xi;
+  // Joseph form at the linearisation that gave the final estimate.
   const Eigen::MatrixXd ikh = Eigen::MatrixXd::Identity(x.size(), x.size()) - k * jac;
   p = ikh * p * ikh.transpose() + k * r * k.transpose();
   p = 0.5 * (p + p.transpose()).eval();

@@ -171,8 +171,10 @@ std::string FormatReplaySummary(const ReplayResult& r) {
   const auto& f = p.fusion_stats;
   s += fmt::format(
       "fusion: {} measurements, {} accepted, {} gated, {} resets ({} to a track both cameras "
-      "support), {} segments; {} filtered, {} smoothed states; busy {:.2f} s{}\n",
-      f.measurements, f.accepted, f.gated, f.resets, f.one_camera_restarts, f.segments,
+      "support; {} such candidates unconfirmed), {} segments; {} filtered, {} smoothed states; "
+      "busy {:.2f} s{}\n",
+      f.measurements, f.accepted, f.gated, f.resets, f.one_camera_restarts, f.candidates_dropped,
+      f.segments,
       p.filtered.size(), p.smoothed.size(), p.fusion_busy_s,
       p.fusion_error.empty() ? "" : "; ERROR " + p.fusion_error);
   const auto& a = p.association_stats;

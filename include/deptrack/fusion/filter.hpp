@@ -26,9 +26,15 @@
 //    measurements gated while another camera's are being accepted, and its
 //    newest measurement and the other camera's latest triangulate to one
 //    point: a track both cameras support is preferred to one that follows
-//    one camera alone. Initialisations need the two pixels to be of one
-//    point (the triangulation's normalised residual within its
-//    max_normalised_residual, 4).
+//    one camera alone. That fresh start is a candidate, run beside the live
+//    track, and replaces it (dropping the live track's states since the
+//    candidate's start) only once every camera's measurements keep passing
+//    its gate (restart_confirm_hits within restart_window_s): one camera's
+//    biased or stray detections, paired with the other's, would otherwise
+//    start a segment that neither camera supports afterwards.
+//    Initialisations need the two pixels to be of one point (the
+//    triangulation's normalised residual within its max_normalised_residual,
+//    4).
 //  - Offline Rauch-Tung-Striebel smoothing of each segment.
 //
 // StereoFilter is thread-compatible (one thread at a time); the cameras are
@@ -36,6 +42,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -78,6 +85,10 @@ struct FilterOptions {
   // Innovation gate on the squared Mahalanobis distance of a 2-D pixel
   // innovation (χ², 2 dof): 13.8 ≈ p 0.001 of rejecting a good measurement.
   double gate_chi2 = 13.8;
+  // Each measurement update is relinearised up to this many times (an
+  // iterated extended Kalman filter; 1 = the plain extended filter). See
+  // kalman::IteratedUpdate.
+  int update_iterations = 8;
   // Reset after this many consecutive gated measurements from every camera
   // (see the header comment).
   int max_consecutive_gated = 15;
@@ -96,6 +107,12 @@ struct FilterOptions {
   // Only triangulations whose largest ray angle is at least this are used
   // to initialise, degrees.
   double init_min_angle_deg = 0.1;
+  // A restart while one camera is locked out (see the resets) is taken
+  // only once the fresh start has accepted this many measurements of every
+  // camera (its two starting samples included) within restart_window_s of
+  // its start; otherwise it is dropped and the live track kept.
+  int restart_confirm_hits = 5;
+  double restart_window_s = 1.0;
   // Errors every frame shares (calibrations, clock offsets, centroid
   // offset; triangulate/systematic.hpp), added to the covariance of every
   // output state (filtered and smoothed) at its position and velocity, from
@@ -144,9 +161,12 @@ struct FilterStats {
   std::int64_t segments = 0;          // (re)initialisations
   std::int64_t initialised_with = 0;  // measurements consumed by initialisations
   // Resets because one camera kept being gated while another's measurements
-  // were accepted, and a fresh triangulation of both was consistent.
+  // were accepted, and a fresh triangulation of both, run as a candidate,
+  // was confirmed by every camera; and candidates dropped unconfirmed.
   std::int64_t one_camera_restarts = 0;
-  // States dropped by Restart(discard_from).
+  std::int64_t candidates_dropped = 0;
+  // States dropped by Restart(discard_from) and by confirmed candidates
+  // (the live track's since the candidate's start).
   std::int64_t discarded = 0;
 };
 
@@ -188,6 +208,27 @@ double Update(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
               const Eigen::VectorXd& h, const Eigen::MatrixXd& jac, const Eigen::MatrixXd& r,
               double gate = 0.0);
 
+// A measurement model evaluated at a state: the predicted measurement and
+// its Jacobian, or nullopt where it is undefined (behind the camera).
+struct Linearisation {
+  Eigen::VectorXd h;
+  Eigen::MatrixXd jac;
+};
+using MeasurementModel = std::function<std::optional<Linearisation>(const Eigen::VectorXd&)>;
+
+// Iterated (Gauss-Newton) update: the measurement is relinearised at each
+// new estimate, up to max_iterations times or until the step is below
+// tolerance (in state units). Where the prior is broad along a direction in
+// which the model is strongly nonlinear — a range known only from one
+// camera, then seen by the other — one linear step stops short of the
+// intersection and claims a small covariance there; the iteration reaches
+// it. The gate is the first linearisation's (the prior's innovation).
+// Returns that squared Mahalanobis distance, or infinity where the model is
+// undefined at the prior; x and P are unchanged when gated.
+double IteratedUpdate(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
+                      const MeasurementModel& model, const Eigen::MatrixXd& r, double gate = 0.0,
+                      int max_iterations = 8, double tolerance = 1e-3);
+
 }  // namespace kalman
 
 class StereoFilter {
@@ -219,14 +260,56 @@ class StereoFilter {
   const FilterOptions& options() const { return opts_; }
 
  private:
-  // Starts a segment from m and another camera's latest sample when they
-  // triangulate to one point.
+  // A fresh stereo start: the state triangulated from two cameras' pixels.
+  struct Start {
+    TimeNs t = 0;
+    Eigen::VectorXd x;
+    Eigen::MatrixXd p;
+    int camera_a = 0, camera_b = 0;
+    int consumed = 2;  // measurements used (3 when one was interpolated)
+  };
+  // One measurement proposed to a track whose last step is at t_last.
+  struct Proposal {
+    bool new_step = false;
+    bool accepted = false;
+    Eigen::VectorXd x_pred, x;
+    Eigen::MatrixXd p_pred, p, f;
+  };
+  // A restart candidate: a second track from a fresh stereo start, run
+  // beside the live one until every camera supports it (see the resets).
+  struct Candidate {
+    Eigen::VectorXd x;
+    Eigen::MatrixXd p;
+    std::vector<kalman::Step> steps;
+    std::vector<FusedState> filtered;
+    std::vector<int> accepted;  // per camera, the start's samples included
+    triangulate::SizeEstimate size;
+    TimeNs t0 = 0;
+    int consumed = 0;
+  };
+
+  // m and another camera's latest sample, when they triangulate to one point.
+  std::optional<Start> FreshStart(const PixelMeasurement& m) const;
+  // Starts a new live segment.
+  void BeginSegment(const Start& start);
   bool TryInitialise(const PixelMeasurement& m);
-  // See the resets above: a new segment from m and another camera's latest
-  // sample when one camera is locked out and they pair consistently.
-  bool RestartOnBothCameras(const PixelMeasurement& m);
+  Proposal Propose(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t_last,
+                   const PixelMeasurement& m) const;
+  // An accepted proposal as a step and state of a track.
+  void Record(const Proposal& pr, const PixelMeasurement& m, std::vector<kalman::Step>& steps,
+              std::vector<FusedState>& filtered, triangulate::SizeEstimate& size,
+              int segment) const;
+  bool LockedOut() const;
+  // Starts a restart candidate when one camera is locked out.
+  void ProposeRestart(const PixelMeasurement& m);
+  // Feeds m to the candidate; true when it was promoted to the live track.
+  bool StepCandidate(const PixelMeasurement& m);
   void EndTrack();
+  // Drops the live segment's states from t on; how many.
+  std::size_t DropLiveStatesFrom(TimeNs t);
   FusedState MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t) const;
+  FusedState MakeState(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t, double size_m,
+                       int segment) const;
   // opts_.systematic's covariance at a state for a measured size (zero
   // without a model).
   Eigen::Matrix3d SystematicCovariance(const Eigen::Vector3d& p, const Eigen::Vector3d& v,
@@ -254,6 +337,7 @@ class StereoFilter {
 
   std::vector<kalman::Step> steps_;
   std::vector<FusedState> filtered_;
+  std::optional<Candidate> candidate_;
   FilterStats stats_;
 };
 
