@@ -284,6 +284,66 @@ TEST(CentroidNoise, EstimatesTheNoiseOfAConstantVelocitySequence) {
   EXPECT_NEAR(n.sigma_px(), 0.2, 0.03);
 }
 
+// Feeds n measurements of a target with constant acceleration, with noise
+// from `next_noise`, to both estimators; their final sigmas.
+template <class Noise>
+std::pair<double, double> Estimate(int n, Noise&& next_noise) {
+  CentroidNoise white;
+  LongRunNoise long_run;
+  TimeNs t = kT0;
+  for (int i = 0; i < n; ++i) {
+    t += (i % 5 == 0 ? 2 : 1) * kFramePeriodNs;  // a dropped frame now and then
+    const double s = ToSeconds(t - kT0);
+    const Eigen::Vector2d truth(100 + 45.0 * s + 3.0 * s * s, 200 - 3.0 * s - 1.0 * s * s);
+    const Eigen::Vector2d px = truth + next_noise();
+    white.Add(t, px, 0.2);
+    long_run.Add(t, px, 1.0);
+  }
+  return {white.sigma_px(), long_run.sigma_px()};
+}
+
+TEST(LongRunNoise, IsTheWhiteNoiseSigmaForWhiteNoise) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.3);
+  const auto [white, long_run] =
+      Estimate(6000, [&] { return Eigen::Vector2d(noise(rng), noise(rng)); });
+  EXPECT_NEAR(white, 0.3, 0.05);
+  EXPECT_NEAR(long_run, 0.3, 0.08);
+  // Unknown until three differences of four blocks: 6 blocks.
+  LongRunNoise n;
+  for (int i = 0; i < 6 * LongRunNoise::kBlock - 1; ++i) n.Add(kT0 + i * kFramePeriodNs, {0, 0}, 1);
+  EXPECT_EQ(n.sigma_px(), 0.0);
+}
+
+TEST(LongRunNoise, CoversNoiseCorrelatedFromFrameToFrameThatSecondDifferencesMiss) {
+  // AR(1) noise, correlation 0.8 from one measurement to the next: marginal
+  // sigma 0.5 px, long-run sigma 0.5·sqrt((1 + 0.8) / (1 - 0.8)) = 1.5 px.
+  // A filter averaging N such measurements as independent with the
+  // frame-to-frame figure would claim an error several times too small.
+  std::mt19937_64 rng(8);
+  const double rho = 0.8, marginal = 0.5;
+  std::normal_distribution<double> drive(0.0, marginal * std::sqrt(1 - rho * rho));
+  Eigen::Vector2d e(0, 0);
+  const auto [white, long_run] = Estimate(12000, [&] {
+    e = rho * e + Eigen::Vector2d(drive(rng), drive(rng));
+    return e;
+  });
+  EXPECT_LT(white, 0.5 * marginal);
+  // Blocks of 24 hold 2.7 correlation lengths: their means are a little
+  // correlated and the third difference sees 1.23 px on average (a
+  // simulation of 300000 samples), not quite 1.5.
+  EXPECT_NEAR(long_run, 1.23, 0.2);
+  EXPECT_GT(long_run, 4.0 * white);
+  // A gap longer than max_gap_s starts the blocks again, keeping the estimate.
+  LongRunNoise n;
+  for (int i = 0; i < 7 * LongRunNoise::kBlock; ++i)
+    n.Add(kT0 + i * kFramePeriodNs, Eigen::Vector2d(i % 2, 0), 1.0);
+  const double before = n.sigma_px();
+  EXPECT_GT(before, 0.0);
+  n.Add(kT0 + 100 * kNsPerSecond, {0, 0}, 1.0);
+  EXPECT_EQ(n.sigma_px(), before);
+}
+
 // The reported sigma_px follows the centroid noise the frames really have:
 // the target's centre jitters by a known Gaussian amount each frame, and the
 // RMS error of the detections against the jitter-free truth is what sigma_px

@@ -108,6 +108,55 @@ double CentroidNoise::sigma_px() const {
   return samples_ >= kMinSamples ? std::sqrt(std::max(0.0, var_)) : 0.0;
 }
 
+void LongRunNoise::Add(TimeNs t, const Eigen::Vector2d& px, double max_gap_s) {
+  if (n_ + blocks_ > 0 && (t <= t_last_ || ToSeconds(t - t_last_) > max_gap_s)) {
+    n_ = 0;
+    blocks_ = 0;
+  }
+  if (n_ + blocks_ == 0) t_ref_ = t;
+  t_last_ = t;
+  t_sum_ = (n_ == 0 ? 0.0 : t_sum_) + ToSeconds(t - t_ref_);
+  p_sum_ = (n_ == 0 ? Eigen::Vector2d::Zero() : p_sum_) + px;
+  if (++n_ < kBlock) return;
+  // A block is complete: its mean joins the last three.
+  if (blocks_ == 4) {
+    for (int i = 0; i < 3; ++i) {
+      bt_[i] = bt_[i + 1];
+      bp_[i] = bp_[i + 1];
+    }
+    blocks_ = 3;
+  }
+  bt_[blocks_] = t_sum_ / n_;
+  bp_[blocks_] = p_sum_ / n_;
+  ++blocks_;
+  n_ = 0;
+  if (blocks_ < 4) return;
+  // Third divided difference Σ cᵢ p̄ᵢ, cᵢ = 1 / Πⱼ≠ᵢ (tᵢ − tⱼ).
+  Eigen::Vector2d d(0, 0);
+  double factor = 0.0;
+  for (int i = 0; i < 4; ++i) {
+    double prod = 1.0;
+    for (int j = 0; j < 4; ++j) {
+      if (j != i) prod *= bt_[i] - bt_[j];
+    }
+    if (!(std::abs(prod) > 0.0)) return;
+    const double c = 1.0 / prod;
+    d += c * bp_[i];
+    factor += c * c;
+  }
+  for (int axis = 0; axis < 2; ++axis) {
+    double e2 = kBlock * d[axis] * d[axis] / factor;
+    if (samples_ >= kMinSamples) e2 = std::min(e2, 9.0 * var_);
+    ++samples_;
+    const double w = 1.0 / std::min(samples_, 100);
+    var_ += w * (e2 - var_);
+  }
+}
+
+double LongRunNoise::sigma_px() const {
+  return samples_ >= kMinSamples ? std::sqrt(std::max(0.0, var_)) : 0.0;
+}
+
 int AdaptFrameGap(int k, double motion_px_per_frame, const TrackerOptions& opts) {
   if (!opts.adaptive_gap) return opts.frame_gap;
   const double separation_px = motion_px_per_frame * k;

@@ -136,8 +136,10 @@ struct Tracker::Impl {
   std::int64_t bg_updates = 0;
   std::vector<Blob> sil_candidates;
 
-  // Measured centroid noise, per kind of measurement.
+  // Measured centroid noise, per kind of measurement: frame to frame (the
+  // tracker's own filter), and long-run (reported; see LongRunNoise).
   CentroidNoise sil_noise, blob_noise;
+  LongRunNoise sil_long, blob_long;
 
   void Check(const video::Frame& f) const {
     if (f.plane.empty() || f.plane.type() != CV_8UC1) {
@@ -192,6 +194,12 @@ struct Tracker::Impl {
     if (!opts.measured_noise || n.sigma_px() <= 0) return 0.0;
     return std::max(opts.min_noise_px, n.sigma_px());
   }
+  // The reported noise of a measurement that fusion will average over many
+  // frames: the long-run one where it is larger (correlated errors).
+  double Reported(const CentroidNoise& n, const LongRunNoise& lr) const {
+    const double r = Reported(n);
+    return r > 0 && opts.measured_noise ? std::max(r, lr.sigma_px()) : r;
+  }
   // The Kalman measurement noise: the measured one once known.
   double MeasuredR(const CentroidNoise& n) const {
     const double r = Reported(n);
@@ -199,6 +207,9 @@ struct Tracker::Impl {
   }
   // Successive measurements further apart than this restart the noise's triple.
   double NoiseGapS() const { return 3.5 * FramePeriodS(); }
+  // ... and the long-run noise's blocks (their divided differences take
+  // the block means' own times, so a short coast does not matter).
+  double LongRunGapS() const { return 25.0 * FramePeriodS(); }
   // A difference blob's centroid wanders with the blob's size: for a
   // resolved aircraft the lobes at its ends change shape from pair to pair
   // (the silhouette, not this, is what the track reports).
@@ -314,7 +325,8 @@ struct Tracker::Impl {
     o.bbox = sil.bbox;
     o.state = io::DetectionState::kDetected;
     sil_noise.Add(cur.utc, sil.px, NoiseGapS());
-    o.sigma_px = Reported(sil_noise);
+    sil_long.Add(cur.utc, sil.px, LongRunGapS());
+    o.sigma_px = Reported(sil_noise, sil_long);
     ++stats.silhouette_detections;
     return o;
   }
@@ -391,7 +403,8 @@ struct Tracker::Impl {
     if (CutByEdge(blob.bbox)) return coast();
     io::Observation2d o = Observation(t, cur.index, blob.px, &blob);
     blob_noise.Add(t, blob.px, NoiseGapS());
-    o.sigma_px = Reported(blob_noise);
+    blob_long.Add(t, blob.px, LongRunGapS());
+    o.sigma_px = Reported(blob_noise, blob_long);
     return o;
   }
 
@@ -683,6 +696,8 @@ struct Tracker::Impl {
     sil_tentatives.clear();
     sil_noise.Reset();
     blob_noise.Reset();
+    sil_long.Reset();
+    blob_long.Reset();
   }
 
   bool LooksLikeAircraft(const PixelKalman& f, double period_s) const {

@@ -363,6 +363,41 @@ class CentroidNoise {
   double var_ = 0;  // running estimate of σ²
 };
 
+// Online long-run one-sigma noise of the same sequence: the σ to give a
+// filter that averages many successive measurements as if independent, so
+// that the error it claims for their average is right. For noise correlated
+// from measurement to measurement (a compression block, a segmentation
+// error that lasts a second) it is σ²·Σₖρₖ over all lags, larger than the
+// second differences see; for white noise it is σ. Batch means: the
+// measurements are averaged in blocks of kBlock (mean time, mean position);
+// the third divided difference of four successive block means is zero for
+// motion up to constant acceleration, and its variance is σ_lr²/kBlock
+// times the sum of its squared coefficients. Robust running mean of that
+// as in CentroidNoise; a measurement more than max_gap_s after the
+// previous starts the blocks again (the estimate is kept). Value type.
+class LongRunNoise {
+ public:
+  void Add(TimeNs t, const Eigen::Vector2d& px, double max_gap_s);
+  void Reset() { *this = LongRunNoise{}; }
+  int samples() const { return samples_; }
+  // One-sigma long-run noise per axis, pixels (0 until kMinSamples).
+  double sigma_px() const;
+  static constexpr int kBlock = 24;
+  static constexpr int kMinSamples = 6;  // per-axis samples: three differences
+
+ private:
+  TimeNs t_last_ = 0;
+  TimeNs t_ref_ = 0;  // block times are seconds after this
+  int n_ = 0;         // measurements in the current block
+  double t_sum_ = 0;
+  Eigen::Vector2d p_sum_{0, 0};
+  int blocks_ = 0;  // block means held (0..4), oldest first
+  double bt_[4] = {0, 0, 0, 0};
+  Eigen::Vector2d bp_[4] = {{0, 0}, {0, 0}, {0, 0}, {0, 0}};
+  int samples_ = 0;
+  double var_ = 0;
+};
+
 // The gap k for the next frame: one step towards keeping the predicted
 // motion over k frames within [gap_min_separation_px, gap_max_separation_px].
 int AdaptFrameGap(int k, double motion_px_per_frame, const TrackerOptions& opts);
