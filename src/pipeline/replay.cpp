@@ -174,8 +174,7 @@ std::string FormatReplaySummary(const ReplayResult& r) {
       "support; {} such candidates unconfirmed), {} segments; {} filtered, {} smoothed states; "
       "busy {:.2f} s{}\n",
       f.measurements, f.accepted, f.gated, f.resets, f.one_camera_restarts, f.candidates_dropped,
-      f.segments,
-      p.filtered.size(), p.smoothed.size(), p.fusion_busy_s,
+      f.segments, p.filtered.size(), p.smoothed.size(), p.fusion_busy_s,
       p.fusion_error.empty() ? "" : "; ERROR " + p.fusion_error);
   const auto& a = p.association_stats;
   std::int64_t unordered = 0;
