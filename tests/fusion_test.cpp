@@ -474,6 +474,13 @@ TEST(Fusion, RejectsBadInputAndOptions) {
 // measurements, irregular steps, compared with the exact solution: the
 // minimum of the joint negative log-likelihood of all states (prior,
 // process noise, measurements) and the inverse of its information matrix.
+// The linear measurement z = H x as a measurement model.
+kalman::MeasurementModel Linear(const Eigen::MatrixXd& h) {
+  return [h](const Eigen::VectorXd& x) {
+    return std::optional<kalman::Linearisation>(kalman::Linearisation{h * x, h});
+  };
+}
+
 TEST(Rts, EqualsBatchLeastSquaresOnALinearGaussianProblem) {
   const MotionModel model = MotionModel::kConstantVelocity;
   const int n = kalman::StateSize(model), steps = 25;
@@ -519,7 +526,7 @@ TEST(Rts, EqualsBatchLeastSquaresOnALinearGaussianProblem) {
     }
     s.x_filt = s.x_pred;
     s.p_filt = s.p_pred;
-    kalman::Update(s.x_filt, s.p_filt, z[k], h * s.x_filt, h, r);
+    kalman::IteratedUpdate(s.x_filt, s.p_filt, z[k], Linear(h), r);
     kf.push_back(s);
   }
   const kalman::Smoothed sm = kalman::RtsSmooth(kf);
@@ -610,7 +617,7 @@ TEST(Kalman, UpdateGatesOnTheMahalanobisDistanceOfTheInnovation) {
       const Eigen::Vector2d nu = InnovationAt(s, dir, f * gate);
       Eigen::VectorXd x = x0;
       Eigen::MatrixXd p = p0;
-      const double d2 = kalman::Update(x, p, h + nu, h, jac, r, gate);
+      const double d2 = kalman::IteratedUpdate(x, p, h + nu, Linear(jac), r, gate);
       EXPECT_NEAR(d2, f * gate, 1e-9 * gate);
       if (f < 1.0) {
         // Accepted: the Kalman step x + P Hᵀ S⁻¹ ν.
@@ -626,8 +633,7 @@ TEST(Kalman, UpdateGatesOnTheMahalanobisDistanceOfTheInnovation) {
   Eigen::MatrixXd half = 0.5 * Eigen::MatrixXd::Identity(2, 2);
   Eigen::VectorXd x = Eigen::Vector2d(0, 0);
   Eigen::MatrixXd p = half;
-  EXPECT_EQ(kalman::Update(x, p, Eigen::Vector2d(2, 0), Eigen::Vector2d(0, 0), jac, half, 4.0),
-            4.0);
+  EXPECT_EQ(kalman::IteratedUpdate(x, p, Eigen::Vector2d(2, 0), Linear(jac), half, 4.0), 4.0);
   EXPECT_NE(x, Eigen::VectorXd(Eigen::Vector2d(0, 0)));
 }
 

@@ -237,21 +237,35 @@ kalman::Step FirstStep(TimeNs t, const Eigen::VectorXd& x, const Eigen::MatrixXd
 
 }  // namespace
 
-void StereoFilter::BeginSegment(const Start& st) {
-  ++segment_;
-  ++stats_.segments;
-  size_ = {};
-  segment_size_m_.resize(static_cast<std::size_t>(segment_) + 1);
-  segment_size_m_.back() = 0.0;
-  stats_.initialised_with += st.consumed;
-  x_ = st.x;
-  p_ = st.p;
-  steps_.push_back(FirstStep(st.t, x_, p_));
-  FusedState s = MakeState(x_, p_, st.t);
+StereoFilter::Run StereoFilter::StartRun(const Start& st) const {
+  Run run;
+  run.x = st.x;
+  run.p = st.p;
+  run.t0 = st.t;
+  run.consumed = st.consumed;
+  run.steps.push_back(FirstStep(st.t, st.x, st.p));
+  FusedState s = MakeState(st.x, st.p, st.t, 0.0, segment_ + 1);
   s.n_updates = 2;
   AddName(s.cameras, names_[st.camera_a]);
   AddName(s.cameras, names_[st.camera_b]);
-  filtered_.push_back(s);
+  run.filtered.push_back(std::move(s));
+  return run;
+}
+
+void StereoFilter::BeginSegment(Run run) {
+  ++segment_;
+  ++stats_.segments;
+  stats_.initialised_with += run.consumed;
+  segment_size_m_.resize(static_cast<std::size_t>(segment_) + 1);
+  segment_size_m_.back() = run.size.SizeM();
+  for (kalman::Step& st : run.steps) steps_.push_back(std::move(st));
+  for (FusedState& s : run.filtered) {
+    s.segment = segment_;
+    filtered_.push_back(std::move(s));
+  }
+  x_ = std::move(run.x);
+  p_ = std::move(run.p);
+  size_ = run.size;
   tracking_ = true;
   buffer_.clear();
   std::fill(gated_streak_.begin(), gated_streak_.end(), 0);
@@ -260,7 +274,7 @@ void StereoFilter::BeginSegment(const Start& st) {
 
 bool StereoFilter::TryInitialise(const PixelMeasurement& m) {
   const std::optional<Start> st = FreshStart(m);
-  if (st) BeginSegment(*st);
+  if (st) BeginSegment(StartRun(*st));
   return st.has_value();
 }
 
@@ -435,18 +449,7 @@ void StereoFilter::ProposeRestart(const PixelMeasurement& m) {
   if (candidate_ || !LockedOut()) return;
   const std::optional<Start> st = FreshStart(m);
   if (!st) return;
-  Candidate c;
-  c.x = st->x;
-  c.p = st->p;
-  c.t0 = st->t;
-  c.consumed = st->consumed;
-  c.steps.push_back(FirstStep(st->t, st->x, st->p));
-  FusedState s = MakeState(st->x, st->p, st->t, 0.0, segment_ + 1);
-  s.n_updates = 2;
-  AddName(s.cameras, names_[st->camera_a]);
-  AddName(s.cameras, names_[st->camera_b]);
-  c.filtered.push_back(std::move(s));
-  c.accepted.assign(cameras_.size(), 0);
+  Candidate c{StartRun(*st), std::vector<int>(cameras_.size(), 0)};
   ++c.accepted[static_cast<std::size_t>(st->camera_a)];
   ++c.accepted[static_cast<std::size_t>(st->camera_b)];
   candidate_ = std::move(c);
@@ -454,41 +457,30 @@ void StereoFilter::ProposeRestart(const PixelMeasurement& m) {
 
 bool StereoFilter::StepCandidate(const PixelMeasurement& m) {
   if (!candidate_) return false;
-  Candidate& c = *candidate_;
-  if (ToSeconds(m.t - c.t0) > opts_.restart_window_s) {
+  Run& run = candidate_->run;
+  if (ToSeconds(m.t - run.t0) > opts_.restart_window_s) {
     candidate_.reset();
     ++stats_.candidates_dropped;
     return false;
   }
-  const Proposal pr = Propose(c.x, c.p, c.steps.back().t, m);
+  const Proposal pr = Propose(run.x, run.p, run.steps.back().t, m);
   if (!pr.accepted) return false;
-  c.x = pr.x;
-  c.p = pr.p;
-  ++c.accepted[static_cast<std::size_t>(m.camera)];
-  Record(pr, m, c.steps, c.filtered, c.size, segment_ + 1);
-  if (std::any_of(c.accepted.begin(), c.accepted.end(),
+  run.x = pr.x;
+  run.p = pr.p;
+  Record(pr, m, run.steps, run.filtered, run.size, segment_ + 1);
+  std::vector<int>& accepted = candidate_->accepted;
+  ++accepted[static_cast<std::size_t>(m.camera)];
+  if (std::any_of(accepted.begin(), accepted.end(),
                   [&](int n) { return n < opts_.restart_confirm_hits; }))
     return false;
 
   // Confirmed: the live track's states since the candidate's start were
   // of one camera alone; the candidate's replace them as a new segment.
-  Candidate confirmed = std::move(c);
+  Run confirmed = std::move(run);
   DropLiveStatesFrom(confirmed.t0);
-  EndTrack();
+  EndTrack();  // (also drops the candidate)
   ++stats_.one_camera_restarts;
-  ++segment_;
-  ++stats_.segments;
-  stats_.initialised_with += confirmed.consumed;
-  segment_size_m_.resize(static_cast<std::size_t>(segment_) + 1);
-  segment_size_m_.back() = confirmed.size.SizeM();
-  for (FusedState& s : confirmed.filtered) s.segment = segment_;
-  for (kalman::Step& st : confirmed.steps) steps_.push_back(std::move(st));
-  for (FusedState& s : confirmed.filtered) filtered_.push_back(std::move(s));
-  x_ = std::move(confirmed.x);
-  p_ = std::move(confirmed.p);
-  size_ = confirmed.size;
-  tracking_ = true;
-  buffer_.clear();
+  BeginSegment(std::move(confirmed));
   return true;
 }
 

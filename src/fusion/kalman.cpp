@@ -1,4 +1,4 @@
-// Pure Kalman filter pieces: motion models, the Joseph-form update and the
+// Pure Kalman filter pieces: motion models, the iterated Joseph-form update
 // Rauch-Tung-Striebel smoother.
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
@@ -48,25 +48,6 @@ Eigen::MatrixXd ProcessNoise(MotionModel m, double dt_s, double psd) {
     }
   }
   return q;
-}
-
-double Update(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
-              const Eigen::VectorXd& h, const Eigen::MatrixXd& jac, const Eigen::MatrixXd& r,
-              double gate) {
-  const Eigen::VectorXd nu = z - h;
-  const Eigen::MatrixXd pht = p * jac.transpose();
-  const Eigen::MatrixXd s = jac * pht + r;
-  const Eigen::LLT<Eigen::MatrixXd> llt(s);
-  if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
-  const double d2 = nu.dot(llt.solve(nu));
-  if (gate > 0.0 && !(d2 <= gate)) return d2;
-  const Eigen::MatrixXd k = llt.solve(pht.transpose()).transpose();  // P Hᵀ S⁻¹
-  x += k * nu;
-  // Joseph form: stays symmetric positive definite with an imperfect gain.
-  const Eigen::MatrixXd ikh = Eigen::MatrixXd::Identity(x.size(), x.size()) - k * jac;
-  p = ikh * p * ikh.transpose() + k * r * k.transpose();
-  p = 0.5 * (p + p.transpose()).eval();
-  return d2;
 }
 
 double IteratedUpdate(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,

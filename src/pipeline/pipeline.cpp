@@ -211,12 +211,12 @@ struct Pipeline::Impl {
             filter->Restart();  // the filter's track is of the object no longer selected
           }
           obs.fused = take ? 1 : 0;
-          const std::size_t before = filter->Filtered().size();
           const auto outcome = take ? filter->Add(m) : fusion::Outcome::kGated;
           // A new state: an accepted update, an initialisation, or a reset
-          // that started a new segment at once.
+          // that started a new segment at once (a confirmed restart may
+          // replace more states than it adds, so ask for the live track).
           if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised ||
-              (outcome == fusion::Outcome::kReset && filter->Filtered().size() > before)) {
+              (outcome == fusion::Outcome::kReset && filter->Current())) {
             pending = filter->Current();
             states.store(static_cast<std::int64_t>(filter->Filtered().size()));
           }

@@ -111,12 +111,14 @@ double CentroidNoise::sigma_px() const {
 void LongRunNoise::Add(TimeNs t, const Eigen::Vector2d& px, double max_gap_s) {
   if (n_ + blocks_ > 0 && (t <= t_last_ || ToSeconds(t - t_last_) > max_gap_s)) {
     n_ = 0;
+    t_sum_ = 0.0;
+    p_sum_.setZero();
     blocks_ = 0;
   }
   if (n_ + blocks_ == 0) t_ref_ = t;
   t_last_ = t;
-  t_sum_ = (n_ == 0 ? 0.0 : t_sum_) + ToSeconds(t - t_ref_);
-  p_sum_ = (n_ == 0 ? Eigen::Vector2d::Zero() : p_sum_) + px;
+  t_sum_ += ToSeconds(t - t_ref_);
+  p_sum_ += px;
   if (++n_ < kBlock) return;
   // A block is complete: its mean joins the last three.
   if (blocks_ == 4) {
@@ -130,6 +132,8 @@ void LongRunNoise::Add(TimeNs t, const Eigen::Vector2d& px, double max_gap_s) {
   bp_[blocks_] = p_sum_ / n_;
   ++blocks_;
   n_ = 0;
+  t_sum_ = 0.0;
+  p_sum_.setZero();
   if (blocks_ < 4) return;
   // Third divided difference Σ cᵢ p̄ᵢ, cᵢ = 1 / Πⱼ≠ᵢ (tᵢ − tⱼ).
   Eigen::Vector2d d(0, 0);

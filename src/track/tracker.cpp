@@ -197,8 +197,8 @@ struct Tracker::Impl {
   // The reported noise of a measurement that fusion will average over many
   // frames: the long-run one where it is larger (correlated errors).
   double Reported(const CentroidNoise& n, const LongRunNoise& lr) const {
-    const double r = Reported(n);
-    return r > 0 && opts.measured_noise ? std::max(r, lr.sigma_px()) : r;
+    const double r = Reported(n);  // 0 (unknown) without measured_noise
+    return r > 0 ? std::max(r, lr.sigma_px()) : r;
   }
   // The Kalman measurement noise: the measured one once known.
   double MeasuredR(const CentroidNoise& n) const {

@@ -200,14 +200,6 @@ struct Smoothed {
 // step to the next is smoothed on its own.
 Smoothed RtsSmooth(const std::vector<Step>& steps);
 
-// Linear(ised) update of (x, P) by measurement z with prediction h, Jacobian
-// H and covariance R, in Joseph form. Returns the squared Mahalanobis
-// distance of the innovation; when `gate` > 0 and it exceeds gate, x and P
-// are left unchanged.
-double Update(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
-              const Eigen::VectorXd& h, const Eigen::MatrixXd& jac, const Eigen::MatrixXd& r,
-              double gate = 0.0);
-
 // A measurement model evaluated at a state: the predicted measurement and
 // its Jacobian, or nullopt where it is undefined (behind the camera).
 struct Linearisation {
@@ -216,15 +208,18 @@ struct Linearisation {
 };
 using MeasurementModel = std::function<std::optional<Linearisation>(const Eigen::VectorXd&)>;
 
-// Iterated (Gauss-Newton) update: the measurement is relinearised at each
-// new estimate, up to max_iterations times or until the step is below
+// Extended Kalman update of (x, P) by measurement z with covariance R, in
+// Joseph form, iterated (Gauss-Newton): the measurement is relinearised at
+// each new estimate, up to max_iterations times or until the step is below
 // tolerance (in state units). Where the prior is broad along a direction in
 // which the model is strongly nonlinear — a range known only from one
 // camera, then seen by the other — one linear step stops short of the
 // intersection and claims a small covariance there; the iteration reaches
 // it. The gate is the first linearisation's (the prior's innovation).
 // Returns that squared Mahalanobis distance, or infinity where the model is
-// undefined at the prior; x and P are unchanged when gated.
+// undefined at the prior; x and P are unchanged when gated (gate > 0 and
+// the distance beyond it). For a linear model the first step is already
+// the exact Kalman update.
 double IteratedUpdate(Eigen::VectorXd& x, Eigen::MatrixXd& p, const Eigen::VectorXd& z,
                       const MeasurementModel& model, const Eigen::MatrixXd& r, double gate = 0.0,
                       int max_iterations = 8, double tolerance = 1e-3);
@@ -275,23 +270,29 @@ class StereoFilter {
     Eigen::VectorXd x_pred, x;
     Eigen::MatrixXd p_pred, p, f;
   };
-  // A restart candidate: a second track from a fresh stereo start, run
-  // beside the live one until every camera supports it (see the resets).
-  struct Candidate {
+  // A segment in the making: its first state from a fresh start and the
+  // updates since, not yet part of the history.
+  struct Run {
     Eigen::VectorXd x;
     Eigen::MatrixXd p;
     std::vector<kalman::Step> steps;
     std::vector<FusedState> filtered;
-    std::vector<int> accepted;  // per camera, the start's samples included
     triangulate::SizeEstimate size;
     TimeNs t0 = 0;
-    int consumed = 0;
+    int consumed = 0;  // measurements of the start
+  };
+  // A restart candidate: a run beside the live track until every camera
+  // supports it (see the resets).
+  struct Candidate {
+    Run run;
+    std::vector<int> accepted;  // per camera, the start's samples included
   };
 
   // m and another camera's latest sample, when they triangulate to one point.
   std::optional<Start> FreshStart(const PixelMeasurement& m) const;
-  // Starts a new live segment.
-  void BeginSegment(const Start& start);
+  Run StartRun(const Start& start) const;
+  // Appends a run to the history as the new live segment.
+  void BeginSegment(Run run);
   bool TryInitialise(const PixelMeasurement& m);
   Proposal Propose(const Eigen::VectorXd& x, const Eigen::MatrixXd& p, TimeNs t_last,
                    const PixelMeasurement& m) const;
