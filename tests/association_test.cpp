@@ -78,7 +78,10 @@ struct Scene {
     int n = 0;
     for (const io::Observation2d& obs : track.obs) {
       if (obs.t < from || obs.t >= until) continue;
-      shots.push_back({id, target, {obs.t, cam, obs.px, kSigmaPx, obs.frame, area_px}});
+      // The box's larger side: the simulated blob is its apparent span wide
+      // and a quarter of that tall.
+      const double extent_px = 2.0 * std::sqrt(obs.area_px);
+      shots.push_back({id, target, {obs.t, cam, obs.px, kSigmaPx, obs.frame, area_px, extent_px}});
       ++n;
     }
     return n;
@@ -229,6 +232,33 @@ TEST(Association, AShakingPoleBothCamerasSeeIsNeverSelected) {
   ASSERT_GT(sc.See(kRemote, 1, "pole", pole, At(25.0)), 1200);
   ASSERT_GT(sc.See(kMaster, 1, "pole", pole, At(25.0)), 700);
   ExpectOnlyTheDepartureSelected(sc, "pole", 2, 2);
+}
+
+TEST(Association, ABirdBothCamerasSeeFlyingLikeADepartureIsTooSmallToBeSelected) {
+  // A bird (0.8 m span) 1.2 km out near the cameras' aim, flying away from
+  // them at 20 m/s and climbing, tracked by both cameras from 12 s before
+  // the departure enters the view: stereo-consistent, and its motion is
+  // within a departure's bounds; its boxes make it under a metre across.
+  Scene sc;
+  const camera::Ray ray = sc.cams[kMaster].BackProject({330.0, 300.0});
+  const Eigen::Vector3d across = ray.direction_enu.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const auto bird = Path([&](double s) {
+    const double u = s - 25.0;
+    return Eigen::Vector3d(ray.origin_enu_m + (1200.0 + 20.0 * u) * ray.direction_enu +
+                           0.5 * u * across + Eigen::Vector3d(0, 0, 0.8 * u));
+  });
+  ASSERT_GT(sc.See(kMaster, 1, "bird", bird, At(25.0), At(33.0)), 100);
+  ASSERT_GT(sc.See(kRemote, 1, "bird", bird, At(25.0), At(33.0)), 150);
+  {
+    // Without the size check its pair is selected: the premise.
+    AssociationOptions o;
+    o.min_aircraft_size_m = 0.0;
+    HypothesisSelector unchecked(sc.ptrs(), o);
+    const Tallies t = Replay(unchecked, sc.shots);
+    EXPECT_GT(t.at({"bird", kMaster}).passed, 0);
+    EXPECT_GT(t.at({"bird", kRemote}).passed, 0);
+  }
+  ExpectOnlyTheDepartureSelected(sc, "bird", 2, 2);
 }
 
 TEST(Association, AHypothesisAfterATrackerRestartIsAdoptedWhileTheOtherCameraKeepsItsSelection) {
@@ -416,6 +446,9 @@ TEST(Association, RejectsBadInputAndOptions) {
   expect_input(bad, "area_px");
   bad.area_px = std::nan("");
   expect_input(bad, "area_px");
+  bad.area_px = 0;
+  bad.extent_px = -3;
+  expect_input(bad, "extent_px");
   expect_input(m, "not later than its previous");
   EXPECT_EQ(sel.stats().offered, 1);
   // Another hypothesis, or another camera, may have an earlier stamp.
@@ -465,6 +498,9 @@ TEST(Association, RejectsBadInputAndOptions) {
   o = {};
   o.min_whole_area_ratio = 0.9;
   expect_config(o, "min_whole_area_ratio");
+  o = {};
+  o.min_aircraft_size_m = -1.0;
+  expect_config(o, "min_aircraft_size_m");
   EXPECT_TRUE(AssociationOptions{}.Validate().empty());
   EXPECT_THROW(HypothesisSelector({sc.ptrs()[0]}, AssociationOptions{}), ConfigError);
   EXPECT_THROW(HypothesisSelector({sc.ptrs()[0], nullptr}, AssociationOptions{}), ConfigError);

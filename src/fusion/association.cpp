@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/triangulate/systematic.hpp"
 #include "deptrack/triangulate/triangulate.hpp"
 
 namespace deptrack::fusion {
@@ -50,6 +51,8 @@ std::string AssociationOptions::Validate() const {
     return fmt::format("min_speed_mps must be in [0, max_speed_mps) (is {})", min_speed_mps);
   if (!(max_descent_mps >= 0.0 && std::isfinite(max_descent_mps)))
     return fmt::format("max_descent_mps must be >= 0 m/s (is {})", max_descent_mps);
+  if (!(min_aircraft_size_m >= 0.0 && std::isfinite(min_aircraft_size_m)))
+    return fmt::format("min_aircraft_size_m must be >= 0 m (is {})", min_aircraft_size_m);
   if (!Positive(min_motion_span_s))
     return fmt::format("min_motion_span_s must be > 0 s (is {})", min_motion_span_s);
   if (!Positive(max_part_distance_m))
@@ -103,6 +106,10 @@ bool HypothesisSelector::Offer(int hypothesis, const PixelMeasurement& m) {
     throw InputError(fmt::format(
         "hypothesis selector: camera {} hypothesis {} at frame {} has area_px {} (must be >= 0)",
         m.camera, hypothesis, m.frame, m.area_px));
+  if (!(m.extent_px >= 0.0 && std::isfinite(m.extent_px)))
+    throw InputError(fmt::format(
+        "hypothesis selector: camera {} hypothesis {} at frame {} has extent_px {} (must be >= 0)",
+        m.camera, hypothesis, m.frame, m.extent_px));
   const Key key{m.camera, hypothesis};
   if (const auto it = hypotheses_.find(key); it != hypotheses_.end() && it->second.back().t >= m.t)
     throw InputError(fmt::format(
@@ -114,7 +121,7 @@ bool HypothesisSelector::Offer(int hypothesis, const PixelMeasurement& m) {
   any_ = true;
   ++stats_.offered;
   Forget();
-  hypotheses_[key].push_back({m.t, m.px, m.sigma_px, m.area_px});
+  hypotheses_[key].push_back({m.t, m.px, m.sigma_px, m.area_px, m.extent_px});
 
   std::vector<PairKey> touched;
   for (const auto& [other, samples] : hypotheses_) {
@@ -188,7 +195,8 @@ bool HypothesisSelector::EvaluateAgainst(const Key& a, const Key& b) {
     if (t - lo.t > max_dt || hi->t - t > max_dt) return std::nullopt;
     const double w = static_cast<double>(t - lo.t) / static_cast<double>(hi->t - lo.t);
     return Sample{t, (1.0 - w) * lo.px + w * hi->px, std::max(lo.sigma_px, hi->sigma_px),
-                  (1.0 - w) * lo.area_px + w * hi->area_px};
+                  (1.0 - w) * lo.area_px + w * hi->area_px,
+                  (1.0 - w) * lo.extent_px + w * hi->extent_px};
   };
   // a's new sample, when b's samples already bracket it (b's later frames
   // came first, or at the same stamp) ...
@@ -220,8 +228,13 @@ void HypothesisSelector::Record(const Key& a, const Key& b, TimeNs t, const Samp
       {cameras_[static_cast<std::size_t>(b.camera)], sb.px, sb.sigma_px, ""}};
   const triangulate::Estimate e =
       triangulate::Triangulate(views, triangulate::Method::kOptimal, topts);
-  Evaluation ev{t, e.ok() && e.has_covariance, e.p_enu_m, Eigen::Matrix3d::Zero()};
-  if (ev.consistent) ev.information = (kSharedPixels * e.covariance_enu_m2).inverse();
+  Evaluation ev{t, e.ok() && e.has_covariance, e.p_enu_m, Eigen::Matrix3d::Zero(), 0.0};
+  if (ev.consistent) {
+    ev.information = (kSharedPixels * e.covariance_enu_m2).inverse();
+    ev.extent_m =
+        std::max(triangulate::SizeEstimate::ExtentM(*views[0].camera, e.p_enu_m, sa.extent_px),
+                 triangulate::SizeEstimate::ExtentM(*views[1].camera, e.p_enu_m, sb.extent_px));
+  }
   ++stats_.evaluations;
   if (ev.consistent) ++stats_.consistent;
   Evaluations& d = pairs_[Ordered(a, b)];
@@ -279,8 +292,20 @@ std::optional<HypothesisSelector::MotionFit> HypothesisSelector::Fit(const Evalu
   return fit;
 }
 
+bool HypothesisSelector::TooSmall(const Evaluations& e) const {
+  if (opts_.min_aircraft_size_m <= 0.0) return false;
+  std::vector<double> extents;
+  for (const Evaluation& x : e) {
+    if (x.consistent && x.extent_m > 0.0) extents.push_back(x.extent_m);
+  }
+  if (extents.empty()) return false;
+  const auto mid = extents.begin() + static_cast<std::ptrdiff_t>(extents.size() / 2);
+  std::nth_element(extents.begin(), mid, extents.end());
+  return *mid < opts_.min_aircraft_size_m;
+}
+
 bool HypothesisSelector::Qualifies(const Evaluations& e) const {
-  if (CountConsistent(e) < opts_.min_consistent) return false;
+  if (CountConsistent(e) < opts_.min_consistent || TooSmall(e)) return false;
   const std::optional<MotionFit> fit = Fit(e);
   if (!fit) return false;
   const Eigen::Matrix3d v_cov = fit->cov.block<3, 3>(3, 3);

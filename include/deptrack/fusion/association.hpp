@@ -23,6 +23,14 @@
 //    covariance, standard errors scaled up by the fit's own scatter) whose
 //    speed is within [min_speed_mps, max_speed_mps] and whose vertical
 //    speed is above -max_descent_mps, each by at least two standard errors.
+//    A pair is not an aircraft either when its detections are too small
+//    for one at the range of its points: the larger side of each view's box
+//    at that range is an extent in metres, and the median over the
+//    consistent points of the larger of the two views' extents must be at
+//    least min_aircraft_size_m (checked when boxes are known). Two birds,
+//    or a bird and the aircraft far behind it, that a chance crossing of
+//    the epipolar line pairs give a point whose range makes their boxes a
+//    metre or two across.
 //    The fit must show it, not merely fail to refute it: a pair whose
 //    velocity is still too uncertain to tell a landing (-3.7 m/s on a 3°
 //    glide path) or a pole from a departure waits for more evidence,
@@ -95,6 +103,11 @@ struct AssociationOptions {
   double min_speed_mps = 10.0;
   // A pair descending faster than this is landing, not departing, m/s.
   double max_descent_mps = 2.0;
+  // The detections' boxes, at the range of the pair's points, span at least
+  // this, m (0: not checked): the smallest light aircraft spans about 10 m,
+  // its fuselage and fin alone (wings too faint to segment) about 3 m; a
+  // bird at most 2 m.
+  double min_aircraft_size_m = 3.0;
   // The departure fit needs consistent points over at least this span, s.
   double min_motion_span_s = 0.3;
   // A hypothesis without a measurement for this long has ended, s (at most
@@ -161,6 +174,7 @@ class HypothesisSelector {
     Eigen::Vector2d px{0, 0};
     double sigma_px = 0.5;
     double area_px = 0.0;
+    double extent_px = 0.0;
   };
   struct Evaluation {
     TimeNs t = 0;
@@ -169,6 +183,9 @@ class HypothesisSelector {
     // Inverse covariance of the point as the departure fit weighs it, 1/m²
     // (zero when not consistent).
     Eigen::Matrix3d information = Eigen::Matrix3d::Zero();
+    // The larger of the two views' box extents at p_enu_m, m (0: unknown or
+    // not consistent).
+    double extent_m = 0.0;
   };
   using PairKey = std::pair<Key, Key>;         // lower camera index first
   using Evaluations = std::deque<Evaluation>;  // sorted by t
@@ -190,6 +207,9 @@ class HypothesisSelector {
   };
   std::optional<MotionFit> Fit(const Evaluations& e) const;
   bool Qualifies(const Evaluations& e) const;
+  // Whether the consistent points' boxes are too small for an aircraft
+  // (false when no box is known).
+  bool TooSmall(const Evaluations& e) const;
   // True when `pair` (qualifying) is the whole of the aircraft whose part
   // is selected in its cameras (see the header comment).
   bool IsWholeOfSelection(const PairKey& pair) const;
