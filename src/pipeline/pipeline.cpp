@@ -9,6 +9,7 @@
 #include <variant>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/pipeline/merge.hpp"
 
 namespace deptrack::pipeline {
 namespace {
@@ -137,45 +138,26 @@ struct Pipeline::Impl {
   // clock offset), feeds the detections to the filter and forwards
   // everything to the writer.
   void FusionLoop() {
-    const int n = static_cast<int>(cams.size());
-    std::vector<std::optional<io::Observation2d>> head(n);
-    std::vector<bool> ended(n, false);
+    std::vector<BoundedQueue<io::Observation2d>*> inputs;
+    for (auto& c : cams) inputs.push_back(c->observations.get());
+    OrderedMerge<io::Observation2d> merge(
+        inputs,
+        [this](int i, const io::Observation2d& o) {
+          return o.t + FromSeconds(cams[static_cast<std::size_t>(i)]->stream.clock_offset_s);
+        },
+        options.max_merge_wait);
     std::optional<fusion::FusedState> pending;  // emitted once its time is complete
-    TimeNs last_t = std::numeric_limits<TimeNs>::min();
     bool fusion_failed = false;
-    auto gps_time = [&](int i, const io::Observation2d& o) {
-      return o.t + FromSeconds(cams[i]->stream.clock_offset_s);
-    };
-    for (;;) {
-      // Fill every head that can be filled.
-      for (int i = 0; i < n; ++i) {
-        if (ended[i] || head[i]) continue;
-        if (options.max_merge_wait.count() == 0) {
-          head[i] = cams[i]->observations->Pop();
-          if (!head[i]) ended[i] = true;
-        } else {
-          bool timed_out = false;
-          head[i] = cams[i]->observations->PopFor(options.max_merge_wait, timed_out);
-          if (!head[i] && !timed_out) ended[i] = true;
-        }
-      }
-      int next = -1;
-      for (int i = 0; i < n; ++i)
-        if (head[i] && (next < 0 || gps_time(i, *head[i]) < gps_time(next, *head[next]))) next = i;
-      if (next < 0) {
-        bool all_ended = true;
-        for (int i = 0; i < n; ++i) all_ended = all_ended && ended[i];
-        if (all_ended) break;
-        continue;  // every live camera timed out: wait again
-      }
-      io::Observation2d obs = std::move(*head[next]);
-      head[next].reset();
-      const TimeNs t = gps_time(next, obs);
-      if (t < last_t) {  // only when a camera was given up on (live)
+    while (auto item = merge.Next()) {
+      const int next = item->input;
+      io::Observation2d obs = std::move(item->value);
+      const TimeNs t = item->t;
+      if (item->late) {  // only after a live camera was given up on: recorded, not fused
         ++cams[next]->late;
+        obs.fused = 0;
+        output->Push(ObservationItem{next, std::move(obs)});
         continue;
       }
-      last_t = t;
       if (pending && t > pending->t) {
         output->Push(*pending);
         pending.reset();

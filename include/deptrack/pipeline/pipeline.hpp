@@ -63,7 +63,9 @@ struct CameraStream {
 };
 
 // The writer stage: called on the writer thread only, in the order the
-// fusion stage produced things (time order across cameras).
+// fusion stage produced things: time order across cameras, except a live
+// camera's late observations (PipelineOptions::max_merge_wait), which come
+// when they arrive (each camera's own observations are always in order).
 class Sink {
  public:
   virtual ~Sink() = default;
@@ -81,8 +83,9 @@ struct PipelineOptions {
   bool realtime = false;
   // The fusion stage waits at most this long for a camera that has nothing
   // queued before it goes on without it (a dead live camera must not stall
-  // the track); an observation older than what was already fused is then
-  // dropped and counted. Zero waits forever (replay: strict time order).
+  // the track) and polls it until it delivers again (merge.hpp); an
+  // observation older than what was already fused is then written but not
+  // fused, and counted. Zero waits forever (replay: strict time order).
   std::chrono::milliseconds max_merge_wait{0};
   // Floor of the σ of a detected centroid given to fusion, pixels: the
   // tracker's measured σ (Observation2d::sigma_px) is used where larger. The
@@ -104,7 +107,10 @@ struct CameraReport {
   QueueCounters frame_queue;
   QueueCounters observation_queue;
   track::TrackerStats tracker;
-  std::int64_t late_observations = 0;  // dropped by the merge (live only)
+  // Observations older than what the merge had released when this camera
+  // came back after being given up on (live only): written to its 2-D
+  // track, not fused.
+  std::int64_t late_observations = 0;
   // Detections not after their track's previous one (a difference blob is
   // stamped at the middle of its frame pair, a silhouette at its frame):
   // not offered to the fusion, which needs each track's stamps increasing.
