@@ -70,8 +70,11 @@ class OrderedMerge {
       if (auto late = TakeLate()) return late;
       // Strict: wait for each input; live: look at what is there.
       for (std::size_t i = 0; i < in_.size(); ++i) {
-        if (!in_[i].ended && !in_[i].head)
-          Fill(i, max_wait_.count() == 0 ? Wait::kForever : Wait::kNone);
+        if (in_[i].ended || in_[i].head) continue;
+        if (max_wait_.count() == 0)
+          Accept(i, inputs_[i]->Pop(), false);
+        else
+          Fill(i, std::chrono::microseconds(0));
       }
       if (auto late = TakeLate()) return late;
       const std::optional<std::size_t> oldest = Oldest();
@@ -102,7 +105,6 @@ class OrderedMerge {
       Item out{static_cast<int>(*oldest), x.head_t, false, std::move(*x.head)};
       x.head.reset();
       released_ = out.t;
-      any_released_ = true;
       ++x.counters.released;
       return out;
     }
@@ -122,15 +124,7 @@ class OrderedMerge {
     std::optional<std::chrono::steady_clock::time_point> empty_since;
     MergeCounters counters;
   };
-  enum class Wait { kForever, kNone };
-
-  void Fill(std::size_t i, Wait w) {
-    if (w == Wait::kForever) {
-      Accept(i, inputs_[i]->Pop(), false);
-    } else {
-      Fill(i, std::chrono::microseconds(0));
-    }
-  }
+  // The input's next item within `timeout` (0: only what is queued).
   void Fill(std::size_t i, std::chrono::microseconds timeout) {
     bool timed_out = false;
     auto item = inputs_[i]->PopFor(timeout, timed_out);
@@ -149,7 +143,6 @@ class OrderedMerge {
   }
   // A head older than what was released goes out at once, marked late.
   std::optional<Item> TakeLate() {
-    if (!any_released_) return std::nullopt;
     for (std::size_t i = 0; i < in_.size(); ++i) {
       Input& x = in_[i];
       if (x.head && x.head_t < released_) {
@@ -187,8 +180,7 @@ class OrderedMerge {
   Stamp stamp_;
   std::chrono::microseconds max_wait_;
   std::vector<Input> in_;
-  TimeNs released_ = std::numeric_limits<TimeNs>::min();
-  bool any_released_ = false;
+  TimeNs released_ = std::numeric_limits<TimeNs>::min();  // nothing is older
 };
 
 }  // namespace deptrack::pipeline
