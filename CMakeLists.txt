@@ -27,6 +27,8 @@ find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 find_package(Threads REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+find_package(nlohmann_json 3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
 find_path(READERWRITERQUEUE_INCLUDE_DIR readerwriterqueue/readerwritercircularbuffer.h REQUIRED)
@@ -76,7 +78,8 @@ target_compile_definitions(deptrack_lib PUBLIC DEPTRACK_VERSION="${PROJECT_VERSI
                                                DEPTRACK_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(deptrack_lib PUBLIC Eigen3::Eigen Ceres::ceres ${GeographicLib_LIBRARIES}
                                           spdlog::spdlog fmt::fmt tomlplusplus::tomlplusplus
-                                          ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBAV)
+                                          ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBAV
+                                          OpenSSL::Crypto nlohmann_json::nlohmann_json)
 target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS}
                                                       ${OpenCV_INCLUDE_DIRS}
                                                       ${READERWRITERQUEUE_INCLUDE_DIR})

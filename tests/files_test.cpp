@@ -12,6 +12,7 @@
 #include <fstream>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/hash.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::files {
@@ -157,6 +158,54 @@ TEST(EnsureWritableDirectory, CreatesAMissingFolderAndNamesOneThatCannotBe) {
   EXPECT_NE(msg.find(file), std::string::npos) << msg;
 }
 
+TEST(AtomicDirectory, TheFolderAppearsWholeOnCommitAndNotBefore) {
+  TempDir dir;
+  const std::string path = (dir.path() / "deps" / "one").string();
+  {
+    AtomicDirectory d(path);
+    WriteFileAtomically(d.File("a.csv"), "a\n");
+    WriteFileAtomically(d.File("b.json"), "{}\n");
+    EXPECT_FALSE(fs::exists(path));
+    EXPECT_TRUE(fs::exists(d.temp_path()));
+    EXPECT_EQ(fs::path(d.temp_path()).filename().string().front(), '.');
+    d.Commit();
+    EXPECT_FALSE(fs::exists(d.temp_path()));
+  }
+  EXPECT_EQ(ReadFile(path + "/a.csv"), "a\n");
+  EXPECT_EQ(ReadFile(path + "/b.json"), "{}\n");
+  const auto perms = fs::status(path).permissions();
+  EXPECT_NE(perms & fs::perms::others_read, fs::perms::none);  // not mkdtemp's 0700
+  // A finished folder is never replaced.
+  AtomicDirectory again(path);
+  WriteFileAtomically(again.File("a.csv"), "other\n");
+  const std::string msg = MessageOf<InputError>([&] { again.Commit(); });
+  EXPECT_NE(msg.find("already exists"), std::string::npos) << msg;
+  EXPECT_EQ(ReadFile(path + "/a.csv"), "a\n");
+}
+
+TEST(AtomicDirectory, AnUncommittedFolderLeavesNothingAndLeftoversAreRemoved) {
+  TempDir dir;
+  const std::string root = (dir.path() / "deps").string();
+  std::string temp;
+  {
+    AtomicDirectory d(root + "/one");
+    WriteFileAtomically(d.File("a.csv"), "a\n");
+    temp = d.temp_path();
+  }
+  EXPECT_FALSE(fs::exists(temp));
+  EXPECT_FALSE(fs::exists(root + "/one"));
+  // What a kill leaves: the temporary folder, with files in it.
+  fs::create_directories(root + "/.two.partial-abc123");
+  std::ofstream(root + "/.two.partial-abc123/x.csv") << "half";
+  fs::create_directories(root + "/three");
+  std::ofstream(root + "/.not-a-folder.partial-x") << "a file, kept";
+  EXPECT_EQ(RemoveUnfinishedDirectories(root), 1);
+  EXPECT_FALSE(fs::exists(root + "/.two.partial-abc123"));
+  EXPECT_TRUE(fs::exists(root + "/three"));
+  EXPECT_TRUE(fs::exists(root + "/.not-a-folder.partial-x"));
+  EXPECT_EQ(RemoveUnfinishedDirectories(root + "/missing"), 0);
+}
+
 // Runs the real executable with DEPTRACK_FAULT_KILL_AT=n; returns its status.
 int RunKilledAt(int n, const std::string& args) {
   const std::string cmd = "DEPTRACK_FAULT_KILL_AT=" + std::to_string(n) + " exec " +
@@ -208,6 +257,22 @@ TEST(CrashSafety, AnOutputOverAnInputIsRefusedBeforeAnythingRuns) {
   EXPECT_EQ(WEXITSTATUS(status), 78) << out;
   EXPECT_NE(out.find("same file"), std::string::npos) << out;
   EXPECT_EQ(ReadFile(site), ReadFile(RepoPath("config/kokc_17r.toml")));
+}
+
+// FIPS 180-2's examples, and a file read in pieces larger than one buffer.
+TEST(Sha256, KnownDigestsOfTextAndOfAFile) {
+  EXPECT_EQ(hash::Sha256Hex(""),
+            "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(hash::Sha256Hex("abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  TempDir dir;
+  const std::string million(1'000'000, 'a');
+  const std::string path = dir.Write("a.bin", million);
+  EXPECT_EQ(hash::Sha256HexOfFile(path),
+            "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+  const std::string msg =
+      MessageOf<InputError>([&] { hash::Sha256HexOfFile((dir.path() / "none").string()); });
+  EXPECT_NE(msg.find("none"), std::string::npos) << msg;
 }
 
 }  // namespace

@@ -8,6 +8,9 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <condition_variable>
+#include <functional>
+#include <mutex>
 #include <opencv2/imgproc.hpp>
 #include <random>
 
@@ -61,9 +64,17 @@ const World& TheWorld() {
 // Frames of one camera: bright noisy sky, the aircraft a dark disc.
 class DrawnSource final : public video::FrameSource {
  public:
+  // Which instant of the departure frame i shows (nullopt: empty sky);
+  // by default the frame's own.
+  using Shows = std::function<std::optional<TimeNs>(int frame, TimeNs utc)>;
   DrawnSource(const camera::Pinhole& cam, camera::ImageSize size, TimeNs phase, int frames,
-              int fail_after = -1)
-      : cam_(cam), size_(size), phase_(phase), frames_(frames), fail_after_(fail_after) {}
+              int fail_after = -1, Shows shows = {})
+      : cam_(cam),
+        size_(size),
+        phase_(phase),
+        frames_(frames),
+        fail_after_(fail_after),
+        shows_(std::move(shows)) {}
   std::optional<video::Frame> Next() override {
     if (next_ == fail_after_) throw InputError("drawn: the cable was cut");
     if (next_ >= frames_) return std::nullopt;
@@ -75,8 +86,9 @@ class DrawnSource final : public video::FrameSource {
     cv::Mat noise(f.plane.size(), CV_8UC1);
     cv::randn(noise, 0, 2);
     f.plane += noise;
-    const auto s = sim::InterpolateState(w.states, f.utc);
-    if (const auto px = cam_.Project(s.p_enu_m)) {
+    const std::optional<TimeNs> shown = shows_ ? shows_(next_, f.utc) : f.utc;
+    const auto s = sim::InterpolateState(w.states, shown.value_or(w.states.front().t));
+    if (const auto px = shown ? cam_.Project(s.p_enu_m) : std::nullopt) {
       const double range = (s.p_enu_m - cam_.Center()).norm();
       // A disc a third of the span across: about the silhouette's area.
       const double r_px = kSpanM / 6 / range * cam_.params().focal_px;
@@ -99,6 +111,7 @@ class DrawnSource final : public video::FrameSource {
   TimeNs phase_;
   int frames_;
   int fail_after_;
+  Shows shows_;
   int next_ = 0;
 };
 
@@ -113,7 +126,13 @@ class RecordingSink final : public Sink {
     ++observations;
   }
   void OnState(const fusion::FusedState&) override { ++states; }
+  void OnDeparture(const DepartureSession& d) override {
+    departures.push_back(d);
+    latest_at_departure.push_back(last_);
+  }
   int observations = 0, states = 0, out_of_order = 0;
+  std::vector<DepartureSession> departures;
+  std::vector<TimeNs> latest_at_departure;  // latest observation seen before each
 
  private:
   std::vector<double> offsets_s_;
@@ -149,19 +168,22 @@ size_t ExpectedObservations(const camera::Pinhole& cam, TimeNs phase, int frames
   return frames > first ? static_cast<size_t>(0.95 * (frames - first)) : 0;
 }
 
-std::vector<CameraStream> Streams(int frames, int master_fail_after = -1) {
+std::vector<CameraStream> Streams(int frames, int master_fail_after = -1,
+                                  const DrawnSource::Shows& shows = {}) {
   const auto& w = TheWorld();
   std::vector<CameraStream> s(2);
   s[0].name = "master";
   s[0].camera = &w.master;
-  s[0].source = std::make_unique<DrawnSource>(w.master, w.image, 0, frames, master_fail_after);
+  s[0].source =
+      std::make_unique<DrawnSource>(w.master, w.image, 0, frames, master_fail_after, shows);
   s[0].tracker = track::WithRunwayStartRegion({}, w.master, w.image, w.site.Runway());
   // The remote camera's frames are exposed 23 ms later, and its clock runs
   // 0.1 s behind (stamp + 0.1 s = GPS): the pipeline must merge on GPS time.
   s[1].name = "remote";
   s[1].camera = &w.remote;
   s[1].clock_offset_s = 0.1;
-  s[1].source = std::make_unique<DrawnSource>(w.remote, w.image, FromSeconds(0.023 - 0.1), frames);
+  s[1].source =
+      std::make_unique<DrawnSource>(w.remote, w.image, FromSeconds(0.023 - 0.1), frames, -1, shows);
   s[1].tracker = track::WithRunwayStartRegion({}, w.remote, w.image, w.site.Runway());
   return s;
 }
@@ -257,6 +279,158 @@ TEST(TrackOrder, LeavesOutADetectionNotAfterItsTracksPreviousOneAndForgetsEndedT
   EXPECT_LE(order.tracks(), 80u);
 }
 
+// Two departures 25 s apart with empty sky between: two sessions, each
+// from a filter and selector of its own (its segments from 0, none of the
+// other's states), each following its truth. The first is handed over
+// during the empty sky, by the cameras' watermarks, before the second
+// aircraft is seen; the run's history holds both, segments numbered on.
+TEST(Pipeline, TwoDeparturesAreTwoSessionsEachFromAFreshFilter) {
+  const auto& w = TheWorld();
+  constexpr int kShown = 150;             // 10 s of each departure
+  constexpr int kGap = 225;               // 15 s of empty sky
+  constexpr double kSecondAfterS = 25.0;  // (kShown + kGap) / 15 Hz
+  const TimeNs second = FromSeconds(kSecondAfterS);
+  const DrawnSource::Shows shows = [&](int i, TimeNs utc) -> std::optional<TimeNs> {
+    if (i < kShown) return utc;
+    if (i < kShown + kGap) return std::nullopt;
+    return utc - second;
+  };
+  RecordingSink sink({0.0, 0.1});
+  const auto r = RunPipeline(Streams(2 * kShown + kGap, -1, shows), {}, &sink);
+  ASSERT_TRUE(r.ok()) << r.cameras[0].error << r.cameras[1].error << r.fusion_error;
+  ASSERT_EQ(sink.departures.size(), 2u);
+  EXPECT_EQ(r.departures, 2);
+  const auto& a = sink.departures[0];
+  const auto& b = sink.departures[1];
+  EXPECT_EQ(a.number, 1);
+  EXPECT_EQ(b.number, 2);
+  EXPECT_EQ(a.end, DepartureEnd::kTracksEnded);
+  EXPECT_EQ(b.end, DepartureEnd::kStreamEnded);  // the video ends while it is in view
+  EXPECT_LT(a.last_state_t, w.t_begin + FromSeconds(kShown / kRateHz + 0.5));
+  EXPECT_GE(b.first_state_t, w.t_begin + second);
+  // Handed over before anything of the second aircraft reached the writer.
+  EXPECT_LT(sink.latest_at_departure[0], w.t_begin + second);
+  std::size_t states = 0;
+  for (const auto* d : {&a, &b}) {
+    const TimeNs shift = d == &b ? second : 0;
+    ASSERT_GT(d->smoothed.size(), 100u) << d->number;
+    EXPECT_EQ(d->smoothed.size(), d->filtered.size());
+    EXPECT_EQ(d->filtered.front().segment, 0) << d->number;
+    EXPECT_GE(d->filtered.front().t, d->first_state_t);
+    EXPECT_LE(d->filtered.back().t, d->last_state_t);
+    EXPECT_EQ(d->fusion_stats.segments, d->filtered.back().segment + 1);
+    double worst = 0;
+    for (std::size_t i = d->smoothed.size() / 10; i < d->smoothed.size(); ++i) {
+      const auto& s = d->smoothed[i];
+      worst = std::max(worst,
+                       (s.p_enu_m - sim::InterpolateState(w.states, s.t - shift).p_enu_m).norm());
+    }
+    EXPECT_LT(worst, 30.0) << d->number;
+    // Its 2-D tracks: the preroll and its own observations, none of the other's.
+    ASSERT_EQ(d->tracks.size(), 2u);
+    for (const auto& t : d->tracks) {
+      ASSERT_FALSE(t.obs.empty());
+      EXPECT_TRUE(std::is_sorted(t.obs.begin(), t.obs.end(),
+                                 [](const auto& x, const auto& y) { return x.t < y.t; }));
+      const TimeNs offset = FromSeconds(t.camera == "remote" ? 0.1 : 0.0);
+      EXPECT_GE(t.obs.front().t + offset, d->first_state_t - FromSeconds(5.0)) << t.camera;
+      EXPECT_LE(t.obs.back().t + offset, d->last_state_t + FromSeconds(10.0)) << t.camera;
+    }
+    states += d->filtered.size();
+  }
+  ASSERT_EQ(r.filtered.size(), states);
+  ASSERT_EQ(r.smoothed.size(), states);
+  EXPECT_EQ(r.filtered[a.filtered.size()].segment, a.filtered.back().segment + 1);
+  EXPECT_EQ(r.fusion_stats.measurements, a.fusion_stats.measurements + b.fusion_stats.measurements);
+}
+
+// A departure longer than max_length_s is closed, marked kTooLong, and the
+// tracking goes on into the next one.
+TEST(Pipeline, ADepartureLongerThanItsLimitIsClosedAndMarked) {
+  PipelineOptions opts;
+  opts.departure.end_after_s = 2.0;
+  opts.departure.max_length_s = 4.0;
+  RecordingSink sink({0.0, 0.1});
+  const auto r = RunPipeline(Streams(150), opts, &sink);
+  ASSERT_TRUE(r.ok());
+  ASSERT_GE(sink.departures.size(), 2u);
+  const auto& first = sink.departures.front();
+  EXPECT_EQ(first.end, DepartureEnd::kTooLong);
+  EXPECT_LE(first.last_state_t - first.first_state_t, FromSeconds(4.0));
+  EXPECT_GT(first.last_state_t - first.first_state_t, FromSeconds(3.5));
+  for (std::size_t i = 1; i < sink.departures.size(); ++i)
+    EXPECT_GT(sink.departures[i].first_state_t, sink.departures[i - 1].last_state_t);
+}
+
+// A sink that throws is counted and reported; the pipeline runs to the end
+// of its input instead of terminating.
+TEST(Pipeline, ASinkThatThrowsIsReportedAndThePipelineGoesOn) {
+  struct Throwing final : Sink {
+    void OnObservation(int, const io::Observation2d&) override {
+      if (++calls % 50 == 0) throw std::runtime_error("disk full");
+    }
+    void OnState(const fusion::FusedState&) override {}
+    void OnDeparture(const DepartureSession&) override { throw std::runtime_error("no room"); }
+    int calls = 0;
+  } sink;
+  const auto r = RunPipeline(Streams(120), {}, &sink);
+  EXPECT_FALSE(r.ok());
+  for (const auto& c : r.cameras) EXPECT_EQ(c.frames_read, 120) << c.name;
+  EXPECT_EQ(r.sink_errors, sink.calls / 50 + 1);
+  EXPECT_EQ(r.first_sink_error, "disk full");
+  EXPECT_EQ(r.departures, 1);
+  EXPECT_FALSE(r.smoothed.empty());
+}
+
+// A live camera blocks in Next() until the pipeline is stopped: RequestStop
+// interrupts it, the stages drain, and the departure in progress is handed
+// over whole (kStreamEnded).
+TEST(Pipeline, AStopInterruptsABlockedSourceAndHandsOverTheDepartureInProgress) {
+  struct Blocking final : video::FrameSource {
+    std::unique_ptr<video::FrameSource> inner;
+    int frames = 0;
+    std::mutex m;
+    std::condition_variable cv;
+    bool interrupted = false;
+    std::optional<video::Frame> Next() override {
+      if (frames-- > 0) return inner->Next();
+      std::unique_lock lock(m);
+      cv.wait(lock, [&] { return interrupted; });  // a camera with nothing to send
+      return std::nullopt;
+    }
+    void Interrupt() override {
+      const std::lock_guard lock(m);
+      interrupted = true;
+      cv.notify_all();
+    }
+    camera::ImageSize size() const override { return inner->size(); }
+    std::int64_t expected_frames() const override { return -1; }
+    TimeBase time_base() const override { return TimeBase::kUnixEpoch; }
+    std::string description() const override { return "blocking"; }
+  };
+  auto streams = Streams(200);
+  for (auto& s : streams) {
+    auto b = std::make_unique<Blocking>();
+    b->inner = std::move(s.source);
+    b->frames = 90;
+    s.source = std::move(b);
+  }
+  RecordingSink sink({0.0, 0.1});
+  Pipeline p(std::move(streams), {}, &sink);
+  p.Start();
+  while (true) {
+    const auto pr = p.progress();
+    if (pr.frames_read[0] >= 90 && pr.frames_read[1] >= 90) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  p.RequestStop();
+  const auto r = p.Wait();
+  ASSERT_TRUE(r.ok());
+  ASSERT_EQ(sink.departures.size(), 1u);
+  EXPECT_EQ(sink.departures[0].end, DepartureEnd::kStreamEnded);
+  EXPECT_GT(sink.departures[0].smoothed.size(), 50u);
+}
+
 TEST(Pipeline, InvalidOptionsAndMissingPartsAreConfigErrors) {
   PipelineOptions bad;
   bad.frame_queue_capacity = 0;
@@ -265,6 +439,15 @@ TEST(Pipeline, InvalidOptionsAndMissingPartsAreConfigErrors) {
   streams[1].camera = nullptr;
   EXPECT_THROW(RunPipeline(std::move(streams), {}, nullptr), ConfigError);
   EXPECT_THROW(RunPipeline({}, {}, nullptr), ConfigError);
+  for (auto edit : std::vector<std::function<void(DepartureOptions&)>>{
+           [](auto& d) { d.end_after_s = 0; }, [](auto& d) { d.max_length_s = 5; },
+           [](auto& d) { d.preroll_s = -1; }, [](auto& d) { d.tick_s = 0; },
+           [](auto& d) { d.end_after_s = std::nan(""); }}) {
+    PipelineOptions o;
+    edit(o.departure);
+    EXPECT_NE(o.Validate().find("departure."), std::string::npos) << o.Validate();
+    EXPECT_THROW(RunPipeline(Streams(5), o, nullptr), ConfigError);
+  }
 }
 
 }  // namespace

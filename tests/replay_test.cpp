@@ -15,9 +15,11 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <vector>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/hash.hpp"
 #include "deptrack/sim/render.hpp"
 #include "deptrack/sim/scenario.hpp"
 #include "support/support.hpp"
@@ -125,6 +127,30 @@ TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
                         "smoothed.csv", "summary.txt"})
     EXPECT_TRUE(fs::exists(fs::path(out) / f)) << f;
   EXPECT_GT(r.raw.summary.points, frames / 2);
+  // The clip is one departure, recorded as a folder of its own: the same
+  // 3-D tracks, and a metadata file whose hashes are of the files beside it.
+  ASSERT_EQ(r.departure_folders.size(), 1u);
+  EXPECT_EQ(r.pipeline.departures, 1);
+  const fs::path dep(r.departure_folders.front());
+  EXPECT_EQ(dep.parent_path(), fs::path(out) / "departures");
+  for (const char* f : {"smoothed.csv", "filtered.csv"})
+    EXPECT_EQ(testing::ReadFile((dep / f).string()),
+              testing::ReadFile((fs::path(out) / f).string()))
+        << f;
+  const auto meta = nlohmann::json::parse(testing::ReadFile((dep / "departure.json").string()));
+  EXPECT_EQ(meta["format"], "deptrack-departure/1");
+  EXPECT_EQ(meta["number"], 1);
+  // The clip ends while the aircraft is in view.
+  EXPECT_EQ(meta["end"], "stream-ended");
+  EXPECT_EQ(meta["complete"], false);
+  EXPECT_EQ(meta["states"]["smoothed"], r.pipeline.smoothed.size());
+  EXPECT_EQ(meta["calibrations"].size(), 2u);
+  ASSERT_EQ(meta["files"].size(), 5u);
+  for (const auto& f : meta["files"]) {
+    const std::string path = (dep / f["name"].get<std::string>()).string();
+    EXPECT_EQ(f["sha256"], hash::Sha256HexOfFile(path)) << path;
+    EXPECT_EQ(f["bytes"], fs::file_size(path)) << path;
+  }
   // The aircraft's size from its boxes, the basis of the centroid-offset
   // σ: the scenario's aircraft over 0.9 (its span and length as the boxes
   // see them), within the boxes' margin.
@@ -210,16 +236,21 @@ TEST(Replay, ATruncatedRecordingKeepsWhatWasTrackedAndSaysSo) {
   EXPECT_TRUE(fs::exists(fs::path(cli_out) / "remote_track2d.csv"));
 }
 
-// kill -9 at every durable-write step of `deptrack replay` (the hook in
-// core/files.hpp): each output under its final name is the previous run's
-// file or the new complete one, never a part; the rest are dot-named
-// temporaries. The CSVs of the complete run are the reference.
-TEST(Replay, AKillDuringTheFinalWritesLeavesOnlyCompleteFiles) {
+// kill -9 at durable-write steps of `deptrack replay` (the hook in
+// core/files.hpp). The departure's folder is written first, as the
+// departure ends: killed before its rename there is no folder under
+// departures/ (only a dot-named temporary, which the next run removes),
+// after it the folder is complete. Then the run's files: each under its
+// final name is the previous run's file or the new complete one, never a
+// part; the rest are dot-named temporaries. The complete run is the
+// reference.
+TEST(Replay, AKillDuringTheWritesLeavesOnlyCompleteFilesAndFolders) {
   testing::TempDir dir;
   const Clip& c = TheClip();
   camera::SaveCalibration((dir.path() / "m.toml").string(), c.cals[0]);
   camera::SaveCalibration((dir.path() / "r.toml").string(), c.cals[1]);
   const std::string out = (dir.path() / "out").string();
+  const fs::path departures = fs::path(out) / "departures";
   const auto run = [&](int kill_at) {
     const std::string cmd =
         "DEPTRACK_FAULT_KILL_AT=" + std::to_string(kill_at) + " exec " + DEPTRACK_BINARY +
@@ -229,32 +260,88 @@ TEST(Replay, AKillDuringTheFinalWritesLeavesOnlyCompleteFiles) {
         " > /dev/null 2>&1";
     return std::system(cmd.c_str());
   };
+  // What is in departures/: finished folders, and dot-named temporaries.
+  const auto listing = [&] {
+    std::pair<std::vector<std::string>, int> l{{}, 0};
+    if (!fs::exists(departures)) return l;
+    for (const auto& e : fs::directory_iterator(departures)) {
+      const std::string name = e.path().filename().string();
+      if (name.front() == '.')
+        ++l.second;
+      else
+        l.first.push_back(name);
+    }
+    return l;
+  };
   const std::vector<std::string> names = {"master_track2d.csv", "remote_track2d.csv",
                                           "points.csv",         "filtered.csv",
-                                          "smoothed.csv",       "summary.txt"};
+                                          "smoothed.csv",       "departure.json"};
   ASSERT_EQ(run(0), 0);
+  const auto [finished, partial] = listing();
+  ASSERT_EQ(finished.size(), 1u);
+  EXPECT_EQ(partial, 0);
+  const fs::path folder = departures / finished.front();
+  std::map<std::string, std::string> departure;
+  for (const auto& n : names) departure[n] = testing::ReadFile((folder / n).string());
+  // The folder: created (1), six files of six steps each, synced, renamed,
+  // parent synced.
+  const int folder_steps = 1 + 6 * static_cast<int>(names.size()) + 3;
+  std::vector<int> folder_kills = {folder_steps - 2, folder_steps - 1};
+#ifndef __SANITIZE_ADDRESS__
+  folder_kills.insert(folder_kills.end(), {1, 2, 9, folder_steps});
+#endif
+  for (const int k : folder_kills) {
+    fs::remove_all(departures);
+    const int status = run(k);
+    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "step " << k;
+    const auto [done, temporaries] = listing();
+    if (k < folder_steps - 1) {
+      EXPECT_TRUE(done.empty()) << "step " << k;
+      EXPECT_EQ(temporaries, 1) << "step " << k;
+    } else {
+      ASSERT_EQ(done.size(), 1u) << "step " << k;
+      EXPECT_EQ(temporaries, 0) << "step " << k;
+      for (const auto& n : names) {
+        if (n == "departure.json") continue;  // holds the time it was written
+        EXPECT_EQ(testing::ReadFile((departures / done.front() / n).string()), departure[n])
+            << n << " after a kill at step " << k;
+      }
+    }
+  }
+  // The next run removes what a cut-off write left and writes the folder.
+  fs::remove_all(departures);
+  ASSERT_TRUE(WIFSIGNALED(run(folder_steps / 2)));
+  ASSERT_EQ(listing().second, 1);
+  ASSERT_EQ(run(0), 0);
+  EXPECT_EQ(listing().first.size(), 1u);
+  EXPECT_EQ(listing().second, 0);
+
+  const std::vector<std::string> run_files = {"master_track2d.csv", "remote_track2d.csv",
+                                              "points.csv",         "filtered.csv",
+                                              "smoothed.csv",       "summary.txt"};
   std::map<std::string, std::string> complete;
-  for (const auto& n : names) complete[n] = testing::ReadFile((fs::path(out) / n).string());
+  for (const auto& n : run_files) complete[n] = testing::ReadFile((fs::path(out) / n).string());
   const std::string previous = "a previous run's file\n";
   // Six steps per file: created, half written, written, synced, renamed,
   // folder synced. Every step of the first file, then the steps on either
   // side of each later file's rename (each run replays the whole clip, so
   // not all 36; fewer still under the sanitizers, which are slower).
-  const int steps = 6 * static_cast<int>(names.size());
+  const int steps = 6 * static_cast<int>(run_files.size());
   std::vector<int> kill_points = {1, 2, 3, 4, 5, 6};
 #ifndef __SANITIZE_ADDRESS__
-  for (int i = 1; i < static_cast<int>(names.size()); ++i) {
+  for (int i = 1; i < static_cast<int>(run_files.size()); ++i) {
     kill_points.push_back(6 * i + 4);
     kill_points.push_back(6 * i + 5);
   }
 #endif
   kill_points.push_back(steps);
   for (const int k : kill_points) {
-    for (const auto& n : names) std::ofstream((fs::path(out) / n).string()) << previous;
-    const int status = run(k);
+    fs::remove_all(departures);
+    for (const auto& n : run_files) std::ofstream((fs::path(out) / n).string()) << previous;
+    const int status = run(folder_steps + k);
     ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "step " << k;
     int renamed = 0;
-    for (const auto& n : names) {
+    for (const auto& n : run_files) {
       const std::string now = testing::ReadFile((fs::path(out) / n).string());
       if (now == previous) continue;
       ++renamed;
@@ -268,10 +355,11 @@ TEST(Replay, AKillDuringTheFinalWritesLeavesOnlyCompleteFiles) {
     EXPECT_EQ(renamed, (k + 1) / 6) << "step " << k;
     for (const auto& e : fs::directory_iterator(out)) {
       const std::string name = e.path().filename().string();
-      EXPECT_TRUE(complete.count(name) || name.front() == '.') << name;
+      EXPECT_TRUE(complete.count(name) || name == "departures" || name.front() == '.') << name;
     }
   }
-  EXPECT_EQ(run(steps + 1), 0);
+  fs::remove_all(departures);
+  EXPECT_EQ(run(folder_steps + steps + 1), 0);
 }
 
 TEST(Replay, AVideoOfAnotherSizeThanItsCalibrationIsRefused) {

@@ -126,6 +126,10 @@ int Run(const Options& o) {
     }
   }
   ro.out_dir = o.out;
+  ro.calibration_files = o.calibs;
+  if (!o.tracker_config.empty())
+    ro.configuration = files::ReadTextFile(o.tracker_config, "tracker configuration",
+                                           files::kMaxConfigBytes, files::Kind::kConfig);
   const bool show = o.progress || (!o.no_progress && isatty(STDERR_FILENO));
   const auto r = pipeline::RunReplay(
       cals, site, ro,
@@ -133,10 +137,14 @@ int Run(const Options& o) {
   for (const std::string& w : r.raw.warnings) spdlog::warn("{}", w);
   fmt::print("{}", r.summary);
   for (const auto& f : r.files) fmt::print("wrote {}\n", f);
+  for (const auto& f : r.departure_folders) fmt::print("wrote departure {}\n", f);
   if (!r.pipeline.ok()) {
     for (const auto& c : r.pipeline.cameras)
       if (!c.error.empty()) spdlog::error("{}: {}", c.name, c.error);
     if (!r.pipeline.fusion_error.empty()) spdlog::error("fusion: {}", r.pipeline.fusion_error);
+    if (r.pipeline.sink_errors > 0)
+      spdlog::error("{} departure(s) could not be recorded: {}", r.pipeline.sink_errors,
+                    r.pipeline.first_sink_error);
     return kExitDataErr;  // what was tracked before the error is written
   }
   return kExitOk;

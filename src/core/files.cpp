@@ -200,6 +200,80 @@ void WriteFileAtomically(const std::string& path, std::string_view content) {
   file.CommitText(content);  // straight from the caller's text, not copied into out()
 }
 
+namespace {
+constexpr std::string_view kPartialMark = ".partial-";
+}  // namespace
+
+AtomicDirectory::AtomicDirectory(std::string path) : path_(std::move(path)) {
+  while (!path_.empty() && path_.back() == '/') path_.pop_back();
+  const fs::path p(path_);
+  const std::string parent = ParentDirectory(path_);
+  std::error_code ec;
+  fs::create_directories(parent, ec);
+  if (ec)
+    throw InputError(
+        fmt::format("{}: cannot create its folder {} ({})", path_, parent, ec.message()));
+  std::string templ =
+      (fs::path(parent) / ("." + p.filename().string() + std::string(kPartialMark) + "XXXXXX"))
+          .string();
+  if (::mkdtemp(templ.data()) == nullptr)
+    throw InputError(
+        fmt::format("{}: cannot create a temporary folder beside it ({})", path_, Errno()));
+  // mkdtemp makes the folder private (0700); a departure gets the
+  // permissions any new folder of this process gets.
+  static const mode_t mode = 0777 & ~CurrentUmask();
+  ::chmod(templ.c_str(), mode);
+  temp_path_ = templ;
+  Step();
+}
+
+AtomicDirectory::~AtomicDirectory() {
+  if (committed_ || temp_path_.empty()) return;
+  std::error_code ec;
+  fs::remove_all(temp_path_, ec);
+}
+
+std::string AtomicDirectory::File(std::string_view name) const {
+  return temp_path_ + "/" + std::string(name);
+}
+
+void AtomicDirectory::Commit() {
+  if (committed_) return;
+  if (!SyncDirectory(temp_path_))
+    throw InputError(fmt::format("{}: cannot sync its files ({})", path_, Errno()));
+  Step();
+  std::error_code ec;
+  if (fs::exists(path_, ec))
+    throw InputError(fmt::format("{}: already exists; a finished folder is never replaced", path_));
+  if (::rename(temp_path_.c_str(), path_.c_str()) != 0) {
+    const std::string reason = Errno();
+    throw InputError(
+        fmt::format("{}: cannot move the finished folder into place ({})", path_, reason));
+  }
+  committed_ = true;
+  Step();
+  if (!SyncDirectory(ParentDirectory(path_))) {
+    const std::string reason = Errno();
+    throw InputError(fmt::format("{}: cannot sync its folder ({})", path_, reason));
+  }
+  Step();
+}
+
+int RemoveUnfinishedDirectories(const std::string& dir) {
+  std::error_code ec;
+  int removed = 0;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() > 1 && name[0] == '.' && name.find(kPartialMark) != std::string::npos &&
+        it->is_directory(ec)) {
+      std::error_code rm;
+      fs::remove_all(it->path(), rm);
+      removed += rm ? 0 : 1;
+    }
+  }
+  return removed;
+}
+
 void RefuseOutputsOverInputs(const std::vector<NamedPath>& inputs,
                              const std::vector<NamedPath>& outputs) {
   for (size_t i = 0; i < outputs.size(); ++i) {

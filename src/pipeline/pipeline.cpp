@@ -4,7 +4,9 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
-#include <mutex>
+#include <cmath>
+#include <deque>
+#include <limits>
 #include <variant>
 
 #include "deptrack/core/error.hpp"
@@ -29,9 +31,59 @@ struct ObservationItem {
   int camera = 0;
   io::Observation2d obs;
 };
-using OutputItem = std::variant<ObservationItem, fusion::FusedState>;
+using OutputItem =
+    std::variant<ObservationItem, fusion::FusedState, std::shared_ptr<const DepartureSession>>;
+
+// A tracker stage's watermark: no detection, only the stamp the camera's
+// stream has reached.
+bool IsTick(const io::Observation2d& o) { return o.state == io::DetectionState::kNone; }
+
+void Add(fusion::FilterStats& sum, const fusion::FilterStats& s) {
+  sum.measurements += s.measurements;
+  sum.accepted += s.accepted;
+  sum.gated += s.gated;
+  sum.resets += s.resets;
+  sum.segments += s.segments;
+  sum.initialised_with += s.initialised_with;
+  sum.one_camera_restarts += s.one_camera_restarts;
+  sum.candidates_dropped += s.candidates_dropped;
+  sum.discarded += s.discarded;
+}
+
+void Add(fusion::AssociationStats& sum, const fusion::AssociationStats& s) {
+  sum.offered += s.offered;
+  sum.passed += s.passed;
+  sum.held += s.held;
+  sum.evaluations += s.evaluations;
+  sum.consistent += s.consistent;
+  sum.selections += s.selections;
+  sum.switches += s.switches;
+  sum.wholes += s.wholes;
+  sum.ended += s.ended;
+}
 
 }  // namespace
+
+std::string_view ToString(DepartureEnd e) {
+  switch (e) {
+    case DepartureEnd::kTracksEnded:
+      return "tracks-ended";
+    case DepartureEnd::kTooLong:
+      return "too-long";
+    case DepartureEnd::kStreamEnded:
+      return "stream-ended";
+  }
+  return "?";
+}
+
+std::string DepartureOptions::Validate() const {
+  if (!(end_after_s > 0) || !std::isfinite(end_after_s)) return "departure.end_after_s must be > 0";
+  if (!(max_length_s > end_after_s) || !std::isfinite(max_length_s))
+    return "departure.max_length_s must be finite and > departure.end_after_s";
+  if (!(preroll_s >= 0) || !std::isfinite(preroll_s)) return "departure.preroll_s must be >= 0";
+  if (!(tick_s > 0) || !std::isfinite(tick_s)) return "departure.tick_s must be > 0";
+  return {};
+}
 
 std::string PipelineOptions::Validate() const {
   if (frame_queue_capacity == 0) return "frame_queue_capacity must be at least 1";
@@ -40,11 +92,12 @@ std::string PipelineOptions::Validate() const {
   if (!(pixel_sigma_px > 0)) return "pixel_sigma_px must be > 0";
   if (max_merge_wait.count() < 0) return "max_merge_wait must be >= 0";
   if (const auto why = association.Validate(); !why.empty()) return "association: " + why;
+  if (const auto why = departure.Validate(); !why.empty()) return why;
   return fusion.Validate();
 }
 
 bool PipelineResult::ok() const {
-  if (!fusion_error.empty()) return false;
+  if (!fusion_error.empty() || sink_errors > 0) return false;
   for (const auto& c : cameras)
     if (!c.error.empty()) return false;
   return true;
@@ -66,23 +119,50 @@ struct Pipeline::Impl {
     std::int64_t unordered_in_track = 0;
     TrackOrder order;  // of the detections offered to the fusion
     std::string source_error, tracker_error;
-    io::Track2d track;  // writer thread
+    // Fusion thread: observations kept for the next departure's preroll
+    // (GPS stamp, observation), oldest first.
+    std::deque<std::pair<TimeNs, io::Observation2d>> recent;
+    io::Track2d track;  // writer thread, with keep_run_history
   };
 
   PipelineOptions options;
   Sink* sink = nullptr;
   std::vector<std::unique_ptr<Camera>> cams;
+  std::vector<const camera::Camera*> models;
+  std::vector<std::string> names;
   std::unique_ptr<BoundedQueue<OutputItem>> output;
+  // Fusion thread: the filter and the selector of the departure in the
+  // making (made afresh when one is handed over), and the sums of those
+  // before.
   std::unique_ptr<fusion::StereoFilter> filter;
   std::unique_ptr<fusion::HypothesisSelector> selector;
+  fusion::FilterStats past_filter_stats;
+  fusion::AssociationStats past_association_stats;
+  std::optional<DepartureSession> open;  // the departure in progress
+  TimeNs last_new_state_t = 0;
+  int departures_closed = 0;
+  std::int64_t past_states = 0;
+
   std::vector<std::thread> threads;
   std::atomic<bool> stop{false};
   std::atomic<std::int64_t> states{0};
+  std::atomic<int> departures{0};  // handed to the sink (writer thread)
   std::atomic<bool> done{false};
   bool started = false, joined = false;
   double fusion_busy_s = 0;
   std::string fusion_error;
   Clock::time_point t_start;
+  // Writer thread.
+  std::vector<fusion::FusedState> run_filtered, run_smoothed;
+  int run_segments = 0;
+  std::int64_t sink_errors = 0;
+  std::string first_sink_error, first_smoother_error;
+
+  void MakeFusion() {
+    filter = std::make_unique<fusion::StereoFilter>(models, names, options.fusion);
+    if (models.size() >= 2)
+      selector = std::make_unique<fusion::HypothesisSelector>(models, options.association);
+  }
 
   void SourceLoop(Camera& c) {
     auto& src = *c.stream.source;
@@ -114,13 +194,29 @@ struct Pipeline::Impl {
 
   void TrackerLoop(Camera& c) {
     bool failed = false;
+    const TimeNs tick = FromSeconds(options.departure.tick_s);
+    TimeNs last_sent = std::numeric_limits<TimeNs>::min();
     while (auto frame = c.frames->Pop()) {
       if (failed) continue;  // drain, so the source never blocks on us
       try {
         const auto t0 = Clock::now();
         auto released = c.tracker->Process(*frame);
         c.tracker_busy_s += SecondsSince(t0);
-        for (auto& obs : released) c.observations->Push(std::move(obs));
+        for (auto& obs : released) {
+          last_sent = std::max(last_sent, obs.t);
+          c.observations->Push(std::move(obs));
+        }
+        // Nothing seen for a while: say how far this camera's stream is.
+        const TimeNs w = c.tracker->watermark();
+        if (released.empty() && w != std::numeric_limits<TimeNs>::min() &&
+            (last_sent == std::numeric_limits<TimeNs>::min() || w - last_sent >= tick)) {
+          io::Observation2d mark;
+          mark.t = w;
+          mark.frame = frame->index;
+          mark.state = io::DetectionState::kNone;
+          last_sent = w;
+          c.observations->Push(std::move(mark));
+        }
       } catch (const std::exception& e) {
         c.tracker_error = e.what();
         spdlog::error("{}: {}", c.stream.name, e.what());
@@ -133,9 +229,119 @@ struct Pipeline::Impl {
     c.observations->Close();
   }
 
+  // An observation of camera `cam` at GPS time t goes to the writer, and
+  // to the departure in progress or the preroll.
+  void Forward(int cam, TimeNs t, io::Observation2d obs) {
+    auto& c = *cams[static_cast<std::size_t>(cam)];
+    if (open) {
+      open->tracks[static_cast<std::size_t>(cam)].obs.push_back(obs);
+    } else {
+      c.recent.emplace_back(t, obs);
+    }
+    output->Push(ObservationItem{cam, std::move(obs)});
+  }
+
+  // Stream time has reached t: drop preroll older than needed.
+  void TrimPreroll(TimeNs t) {
+    const TimeNs keep = FromSeconds(options.departure.preroll_s);
+    for (auto& c : cams)
+      while (!c->recent.empty() && t - c->recent.front().first > keep) c->recent.pop_front();
+  }
+
+  void OpenDeparture(TimeNs t) {
+    DepartureSession d;
+    d.number = departures_closed + 1;
+    d.first_state_t = t;
+    const TimeNs from = t - FromSeconds(options.departure.preroll_s);
+    for (auto& c : cams) {
+      io::Track2d tr;
+      tr.camera = c->track.camera;
+      tr.base = c->track.base;
+      for (auto& [ts, o] : c->recent)
+        if (ts >= from) tr.obs.push_back(std::move(o));
+      c->recent.clear();
+      d.tracks.push_back(std::move(tr));
+    }
+    open = std::move(d);
+  }
+
+  // Hands the departure in progress to the writer; the next one starts
+  // with a fresh filter and selector.
+  void CloseDeparture(DepartureEnd why, std::optional<fusion::FusedState>& pending) {
+    if (pending) {
+      output->Push(*pending);
+      pending.reset();
+    }
+    if (!open) return;
+    auto d = std::make_shared<DepartureSession>(std::move(*open));
+    open.reset();
+    d->end = why;
+    d->filtered = filter->Filtered();
+    if (fusion_error.empty()) {
+      try {
+        d->smoothed = filter->Smoothed();
+      } catch (const std::exception& e) {
+        d->smoother_error = e.what();
+        spdlog::error("departure {}: smoother: {}", d->number, e.what());
+      }
+    }
+    d->fusion_stats = filter->stats();
+    if (selector) d->association_stats = selector->stats();
+    Add(past_filter_stats, filter->stats());
+    if (selector) Add(past_association_stats, selector->stats());
+    past_states += static_cast<std::int64_t>(d->filtered.size());
+    MakeFusion();
+    if (d->filtered.empty()) return;  // its states were all of a part, dropped
+    ++departures_closed;
+    d->number = departures_closed;
+    d->first_state_t = d->filtered.front().t;
+    d->last_state_t = d->filtered.back().t;
+    for (auto& tr : d->tracks)
+      std::stable_sort(tr.obs.begin(), tr.obs.end(),
+                       [](const auto& a, const auto& b) { return a.t < b.t; });
+    output->Push(std::shared_ptr<const DepartureSession>(std::move(d)));
+  }
+
+  // Offers a detection to the selector and the filter; a new state becomes
+  // `pending`. Returns whether the selector took it as the departure's.
+  bool Fuse(int cam, TimeNs t, const io::Observation2d& obs,
+            std::optional<fusion::FusedState>& pending) {
+    fusion::PixelMeasurement m;
+    m.t = t;
+    m.camera = cam;
+    m.px = obs.px;
+    m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
+    m.frame = obs.frame;
+    m.area_px = obs.area_px;
+    if (!obs.bbox.empty()) m.extent_px = std::max(obs.bbox.width, obs.bbox.height);
+    // Only the hypothesis the selector takes for the departure.
+    const fusion::AssociationStats before_offer =
+        selector ? selector->stats() : fusion::AssociationStats{};
+    const bool take = !selector || selector->Offer(obs.track, m);
+    if (selector && selector->stats().wholes != before_offer.wholes) {
+      // The states since the part was selected are of the part.
+      filter->Restart(selector->part_selected_since());
+      if (pending && pending->t >= selector->part_selected_since()) pending.reset();
+    } else if (selector && selector->stats().switches != before_offer.switches) {
+      filter->Restart();  // the filter's track is of the object no longer selected
+    }
+    const auto outcome = take ? filter->Add(m) : fusion::Outcome::kGated;
+    // A new state: an accepted update, an initialisation, or a reset
+    // that started a new segment at once (a confirmed restart may
+    // replace more states than it adds, so ask for the live track).
+    if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised ||
+        (outcome == fusion::Outcome::kReset && filter->Current())) {
+      pending = filter->Current();
+      if (!open) OpenDeparture(pending->t);
+      last_new_state_t = pending->t;
+      states.store(past_states + static_cast<std::int64_t>(filter->Filtered().size()));
+    }
+    return take;
+  }
+
   // Merges the cameras' observations in GPS time order (camera stamp +
-  // clock offset), feeds the detections to the filter and forwards
-  // everything to the writer.
+  // clock offset), feeds the detections to the filter, cuts the stream
+  // into departures and forwards everything to the writer.
   void FusionLoop() {
     std::vector<BoundedQueue<io::Observation2d>*> inputs;
     for (auto& c : cams) inputs.push_back(c->observations.get());
@@ -145,6 +351,8 @@ struct Pipeline::Impl {
           return o.t + FromSeconds(cams[static_cast<std::size_t>(i)]->stream.clock_offset_s);
         },
         options.max_merge_wait);
+    const TimeNs end_after = FromSeconds(options.departure.end_after_s);
+    const TimeNs max_length = FromSeconds(options.departure.max_length_s);
     std::optional<fusion::FusedState> pending;  // emitted once its time is complete
     bool fusion_failed = false;
     while (auto item = merge.Next()) {
@@ -152,15 +360,25 @@ struct Pipeline::Impl {
       io::Observation2d obs = std::move(item->value);
       const TimeNs t = item->t;
       if (item->late) {  // only after a live camera was given up on: recorded, not fused
+        if (IsTick(obs)) continue;
         ++cams[next]->late;
         obs.fused = 0;
-        output->Push(ObservationItem{next, std::move(obs)});
+        Forward(next, t, std::move(obs));
         continue;
       }
+      if (open && t - last_new_state_t > end_after) {
+        CloseDeparture(DepartureEnd::kTracksEnded, pending);
+      } else if (open && t - open->first_state_t > max_length) {
+        spdlog::warn("departure {} has lasted {:.0f} s: closed", departures_closed + 1,
+                     options.departure.max_length_s);
+        CloseDeparture(DepartureEnd::kTooLong, pending);
+      }
+      if (!open) TrimPreroll(t);
       if (pending && t > pending->t) {
         output->Push(*pending);
         pending.reset();
       }
+      if (IsTick(obs)) continue;
       bool in_track_order = true;
       if (obs.state == io::DetectionState::kDetected) {
         in_track_order = cams[next]->order.Accept(obs.track, t);
@@ -172,35 +390,7 @@ struct Pipeline::Impl {
       if (!fusion_failed && in_track_order && obs.state == io::DetectionState::kDetected) {
         try {
           const auto t0 = Clock::now();
-          fusion::PixelMeasurement m;
-          m.t = t;
-          m.camera = next;
-          m.px = obs.px;
-          m.sigma_px = std::max(obs.sigma_px, options.pixel_sigma_px);
-          m.frame = obs.frame;
-          m.area_px = obs.area_px;
-          if (!obs.bbox.empty()) m.extent_px = std::max(obs.bbox.width, obs.bbox.height);
-          // Only the hypothesis the selector takes for the departure.
-          const fusion::AssociationStats before_offer =
-              selector ? selector->stats() : fusion::AssociationStats{};
-          const bool take = !selector || selector->Offer(obs.track, m);
-          if (selector && selector->stats().wholes != before_offer.wholes) {
-            // The states since the part was selected are of the part.
-            filter->Restart(selector->part_selected_since());
-            if (pending && pending->t >= selector->part_selected_since()) pending.reset();
-          } else if (selector && selector->stats().switches != before_offer.switches) {
-            filter->Restart();  // the filter's track is of the object no longer selected
-          }
-          obs.fused = take ? 1 : 0;
-          const auto outcome = take ? filter->Add(m) : fusion::Outcome::kGated;
-          // A new state: an accepted update, an initialisation, or a reset
-          // that started a new segment at once (a confirmed restart may
-          // replace more states than it adds, so ask for the live track).
-          if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised ||
-              (outcome == fusion::Outcome::kReset && filter->Current())) {
-            pending = filter->Current();
-            states.store(static_cast<std::int64_t>(filter->Filtered().size()));
-          }
+          obs.fused = Fuse(next, t, obs, pending) ? 1 : 0;
           fusion_busy_s += SecondsSince(t0);
         } catch (const std::exception& e) {
           fusion_error = e.what();
@@ -208,19 +398,48 @@ struct Pipeline::Impl {
           fusion_failed = true;
         }
       }
-      output->Push(ObservationItem{next, std::move(obs)});
+      Forward(next, t, std::move(obs));
     }
-    if (pending) output->Push(*pending);
+    CloseDeparture(DepartureEnd::kStreamEnded, pending);
     output->Close();
+  }
+
+  template <typename F>
+  void CallSink(F&& call) {
+    if (!sink) return;
+    try {
+      call();
+    } catch (const std::exception& e) {
+      if (sink_errors++ == 0) first_sink_error = e.what();
+      spdlog::error("writer: {}", e.what());
+    }
   }
 
   void WriterLoop() {
     while (auto item = output->Pop()) {
       if (auto* o = std::get_if<ObservationItem>(&*item)) {
-        cams[o->camera]->track.obs.push_back(o->obs);
-        if (sink) sink->OnObservation(o->camera, o->obs);
-      } else if (sink) {
-        sink->OnState(std::get<fusion::FusedState>(*item));
+        if (options.keep_run_history) cams[o->camera]->track.obs.push_back(o->obs);
+        CallSink([&] { sink->OnObservation(o->camera, o->obs); });
+      } else if (auto* st = std::get_if<fusion::FusedState>(&*item)) {
+        CallSink([&] { sink->OnState(*st); });
+      } else {
+        const auto& d = *std::get<std::shared_ptr<const DepartureSession>>(*item);
+        if (options.keep_run_history) {
+          int segments = 0;
+          for (auto [from, to] :
+               {std::pair{&d.filtered, &run_filtered}, std::pair{&d.smoothed, &run_smoothed}}) {
+            for (fusion::FusedState s : *from) {
+              segments = std::max(segments, s.segment + 1);
+              s.segment += run_segments;
+              to->push_back(std::move(s));
+            }
+          }
+          run_segments += segments;
+        }
+        if (!d.smoother_error.empty() && first_smoother_error.empty())
+          first_smoother_error = d.smoother_error;
+        CallSink([&] { sink->OnDeparture(d); });
+        departures.fetch_add(1);
       }
     }
   }
@@ -264,9 +483,9 @@ Pipeline::Pipeline(std::vector<CameraStream> streams, const PipelineOptions& opt
   }
   impl_->output = std::make_unique<BoundedQueue<OutputItem>>(options.output_queue_capacity,
                                                              OverflowPolicy::kBlock);
-  impl_->filter = std::make_unique<fusion::StereoFilter>(cameras, names, options.fusion);
-  if (cameras.size() >= 2)
-    impl_->selector = std::make_unique<fusion::HypothesisSelector>(cameras, options.association);
+  impl_->models = std::move(cameras);
+  impl_->names = std::move(names);
+  impl_->MakeFusion();
 }
 
 Pipeline::~Pipeline() {
@@ -291,7 +510,10 @@ void Pipeline::Start() {
   }
 }
 
-void Pipeline::RequestStop() { impl_->stop.store(true); }
+void Pipeline::RequestStop() {
+  impl_->stop.store(true);
+  for (auto& c : impl_->cams) c->stream.source->Interrupt();
+}
 
 PipelineResult Pipeline::Wait() {
   auto& im = *impl_;
@@ -316,17 +538,18 @@ PipelineResult Pipeline::Wait() {
     r.cameras.push_back(std::move(rep));
     r.tracks.push_back(std::move(c->track));
   }
-  r.filtered = im.filter->Filtered();
+  r.filtered = std::move(im.run_filtered);
+  r.smoothed = std::move(im.run_smoothed);
+  r.departures = im.departures.load();
   r.fusion_error = im.fusion_error;
-  if (im.fusion_error.empty()) {
-    try {
-      r.smoothed = im.filter->Smoothed();
-    } catch (const std::exception& e) {
-      r.fusion_error = std::string("smoother: ") + e.what();
-    }
-  }
-  r.fusion_stats = im.filter->stats();
-  if (im.selector) r.association_stats = im.selector->stats();
+  if (r.fusion_error.empty() && !im.first_smoother_error.empty())
+    r.fusion_error = "smoother: " + im.first_smoother_error;
+  r.fusion_stats = im.past_filter_stats;
+  Add(r.fusion_stats, im.filter->stats());
+  r.association_stats = im.past_association_stats;
+  if (im.selector) Add(r.association_stats, im.selector->stats());
+  r.sink_errors = im.sink_errors;
+  r.first_sink_error = im.first_sink_error;
   r.output_queue = im.output->counters();
   r.fusion_busy_s = im.fusion_busy_s;
   r.wall_s = SecondsSince(im.t_start);
@@ -341,6 +564,7 @@ Progress Pipeline::progress() const {
     p.expected_frames.push_back(c->expected_frames);
   }
   p.states = impl_->states.load();
+  p.departures = impl_->departures.load();
   p.done = impl_->done.load();
   return p;
 }

@@ -15,26 +15,6 @@
 #include "deptrack/track/start_region.hpp"
 
 namespace deptrack::pipeline {
-namespace {
-std::string TrackFile(const std::string& out_dir, const std::string& camera) {
-  return out_dir + "/" + camera + "_track2d.csv";
-}
-}  // namespace
-
-namespace {
-
-// The detections only: coasting rows are the tracker's predictions, not
-// measurements, and must not be triangulated.
-io::Track2d Detections(const io::Track2d& t) {
-  io::Track2d d;
-  d.camera = t.camera;
-  d.base = t.base;
-  for (const auto& o : t.obs)
-    if (o.state == io::DetectionState::kDetected) d.obs.push_back(o);
-  return d;
-}
-
-}  // namespace
 
 ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibrations,
                        const site::Site& site, const ReplayOptions& options,
@@ -47,6 +27,7 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
   std::vector<std::unique_ptr<camera::Camera>> models;
   std::vector<CameraStream> streams;
   std::vector<camera::CameraCalibration> used;
+  std::vector<std::string> used_files;  // where each came from, when known
   for (const auto& v : options.videos) {
     const auto it = by_name.find(v.camera);
     if (it == by_name.end())
@@ -83,11 +64,26 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
     }
     streams.push_back(std::move(s));
     used.push_back(cal);
+    const auto index = static_cast<std::size_t>(&cal - calibrations.data());
+    used_files.push_back(index < options.calibration_files.size() ? options.calibration_files[index]
+                                                                  : std::string());
   }
 
   ReplayResult r;
+  std::unique_ptr<DepartureRecorder> recorder;
+  if (!options.out_dir.empty()) {
+    DepartureRecordOptions ro;
+    ro.root = options.out_dir + "/departures";
+    ro.site = &site;
+    ro.site_file = site.source;
+    ro.calibrations = used;
+    ro.calibration_files = used_files;
+    ro.triangulation = options.triangulation;
+    ro.configuration = options.configuration;
+    recorder = std::make_unique<DepartureRecorder>(std::move(ro));
+  }
   {
-    Pipeline p(std::move(streams), options.pipeline, nullptr);
+    Pipeline p(std::move(streams), options.pipeline, recorder.get());
     p.Start();
     if (on_progress) {
       // The pipeline's threads do the work; this one only reports.
@@ -105,33 +101,14 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
       r.pipeline = p.Wait();
     }
   }
+  if (recorder) r.departure_folders = recorder->folders();
 
-  std::vector<io::Track2d> detections;
-  for (const auto& t : r.pipeline.tracks) detections.push_back(Detections(t));
-  bool have_points = true;
-  for (const auto& d : detections) have_points = have_points && !d.obs.empty();
-  if (have_points) r.raw = triangulate::RunJob(used, detections, site, options.triangulation);
-
+  r.raw = RawPoints(used, r.pipeline.tracks, site, options.triangulation);
   if (!options.out_dir.empty()) {
-    namespace fs = std::filesystem;
-    fs::create_directories(options.out_dir);
-    const auto frame = site.Frame();
-    const auto runway = site.Runway();
-    for (const auto& t : r.pipeline.tracks) {
-      const std::string path = TrackFile(options.out_dir, t.camera);
-      io::WriteTrack2dCsv(path, t);
-      r.files.push_back(path);
-    }
-    const TimeBase base = r.pipeline.tracks.front().base;
-    const std::string points = options.out_dir + "/points.csv";
-    triangulate::WritePointsCsv(points, r.raw.rows, base, frame, runway);
-    r.files.push_back(points);
-    const std::string filtered = options.out_dir + "/filtered.csv";
-    fusion::WriteFusedCsv(filtered, r.pipeline.filtered, frame, runway, base, "filtered");
-    r.files.push_back(filtered);
-    const std::string smoothed = options.out_dir + "/smoothed.csv";
-    fusion::WriteFusedCsv(smoothed, r.pipeline.smoothed, frame, runway, base, "smoothed");
-    r.files.push_back(smoothed);
+    for (const auto& name : WriteTrackProducts(
+             [&](std::string_view n) { return options.out_dir + "/" + std::string(n); },
+             r.pipeline.tracks, r.raw, r.pipeline.filtered, r.pipeline.smoothed, site))
+      r.files.push_back(options.out_dir + "/" + name);
   }
   r.summary = FormatReplaySummary(r);
   if (!options.out_dir.empty()) {
@@ -144,10 +121,11 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
 
 std::vector<std::string> ReplayOutputFiles(const std::string& out_dir,
                                            const ReplayOptions& options) {
+  std::vector<std::string> cameras;
+  for (const auto& v : options.videos) cameras.push_back(v.camera);
   std::vector<std::string> out;
-  for (const auto& v : options.videos) out.push_back(TrackFile(out_dir, v.camera));
-  for (const char* name : {"points.csv", "filtered.csv", "smoothed.csv", "summary.txt"})
-    out.push_back(out_dir + "/" + name);
+  for (const auto& name : TrackProductNames(cameras)) out.push_back(out_dir + "/" + name);
+  out.push_back(out_dir + "/summary.txt");
   return out;
 }
 
@@ -185,6 +163,11 @@ std::string FormatReplaySummary(const ReplayResult& r) {
       "whole: {} states of the part dropped); {} detections out of time order in their track "
       "left out\n",
       a.offered, a.passed, a.held, a.selections, a.switches, a.wholes, f.discarded, unordered);
+  s += fmt::format(
+      "departures: {} ({}){}\n", p.departures,
+      r.departure_folders.empty() ? "not written" : "one folder each under departures/",
+      p.sink_errors > 0 ? fmt::format("; {} NOT RECORDED: {}", p.sink_errors, p.first_sink_error)
+                        : "");
   s += fmt::format("raw triangulation: {} rows, {} points, {} monocular, {} inconsistent\n",
                    r.raw.summary.rows, r.raw.summary.points, r.raw.summary.monocular,
                    r.raw.summary.inconsistent);

@@ -32,6 +32,8 @@ struct MultiTracker::Impl {
   std::deque<io::Observation2d> held;  // sorted by t
   TimeNs last_utc = 0;
   bool have_last = false;
+  // Every observation released from now on is stamped at or after this.
+  TimeNs watermark = std::numeric_limits<TimeNs>::min();
   double period_s = 0;
 
   void Hold(io::Observation2d o) {
@@ -116,15 +118,21 @@ struct MultiTracker::Impl {
     // frames apart ending at the next frame. Half a period of margin
     // absorbs stamp jitter.
     max_gap = std::min(max_gap, opts.frame_gap_max);
-    const TimeNs bound =
-        slots.size() == 1 || period_s <= 0
-            ? std::numeric_limits<TimeNs>::max()
+    const TimeNs next_earliest =
+        period_s <= 0
+            ? std::numeric_limits<TimeNs>::min()
             : frame.utc + FromSeconds(period_s * (0.5 - 0.5 * static_cast<double>(max_gap)));
+    const TimeNs bound = slots.size() == 1 ? std::numeric_limits<TimeNs>::max() : next_earliest;
     std::vector<io::Observation2d> out;
     while (!held.empty() && held.front().t < bound) {
       out.push_back(std::move(held.front()));
       held.pop_front();
     }
+    // What is still held, and the next frame's detections, come at or after
+    // both.
+    TimeNs w = next_earliest;
+    if (!held.empty()) w = std::min(w, held.front().t);
+    watermark = std::max(watermark, w);
     return out;
   }
 };
@@ -167,6 +175,8 @@ TrackerStats MultiTracker::stats() const {
   sum.illumination_skips = first.illumination_skips;
   return sum;
 }
+
+TimeNs MultiTracker::watermark() const { return impl_->watermark; }
 
 int MultiTracker::tracking() const {
   return static_cast<int>(std::count_if(impl_->slots.begin(), impl_->slots.end(),

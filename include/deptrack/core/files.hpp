@@ -79,6 +79,37 @@ class AtomicFile {
 // Writes `content` to `path` through an AtomicFile.
 void WriteFileAtomically(const std::string& path, std::string_view content);
 
+// A folder of outputs (a departure) that appears whole or not at all: its
+// files are written into a temporary folder beside `path` (each durably,
+// through AtomicFile), and Commit() fsyncs that folder, renames it onto
+// `path` and fsyncs the parent. Destroying an uncommitted AtomicDirectory
+// removes the temporary folder with what it holds; a process killed before
+// the commit leaves it behind under a name RemoveUnfinishedDirectories
+// recognises. `path` must not exist (Commit throws InputError otherwise:
+// a finished folder is never replaced). Not copyable.
+class AtomicDirectory {
+ public:
+  explicit AtomicDirectory(std::string path);  // creates the parent when missing
+  ~AtomicDirectory();
+  AtomicDirectory(const AtomicDirectory&) = delete;
+  AtomicDirectory& operator=(const AtomicDirectory&) = delete;
+
+  const std::string& path() const { return path_; }
+  const std::string& temp_path() const { return temp_path_; }
+  // Where a file of the folder is written before the commit.
+  std::string File(std::string_view name) const;
+  void Commit();
+
+ private:
+  std::string path_;
+  std::string temp_path_;
+  bool committed_ = false;
+};
+
+// Removes, in `dir`, the temporary folders of AtomicDirectory writes that
+// were interrupted before their commit; returns how many.
+int RemoveUnfinishedDirectories(const std::string& dir);
+
 // A path with the option or role it came from, for messages.
 struct NamedPath {
   std::string role;  // e.g. "--track", "--out", "site file"

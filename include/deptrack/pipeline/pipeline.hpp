@@ -1,20 +1,34 @@
 #pragma once
-// The tracking pipeline, shaped as the live service runs it:
+// The tracking pipeline, shaped as the live service runs it, for as long as
+// it runs:
 //
 //   source thread (per camera) ──frames──▶ tracker thread (per camera)
 //        ──2-D observations──▶ fusion thread (merges the cameras in time
-//        order, runs the stereo filter) ──observations + 3-D states──▶ writer
-//        thread (the Sink).
+//        order, runs the stereo filter, cuts the stream into departures)
+//        ──observations, 3-D states, departures──▶ writer thread (the Sink).
 //
 // Every arrow is a BoundedQueue (queue.hpp) with its own overflow policy and
-// counters. Each stage owns its thread and ends when its input ends; a
-// broken input (a corrupt video, a frame of the wrong size) ends that
-// camera's stream with the error recorded, and everything already tracked
-// is still delivered. Replay runs file sources with kBlock (never drop); the
-// service will run live sources with kDropOldest.
+// counters. Each stage owns its thread and ends when its input queue is
+// closed and drained; only a source has no queue before it, and
+// RequestStop() interrupts it (FrameSource::Interrupt). A broken input (a
+// corrupt video, a frame of the wrong size) ends that camera's stream with
+// the error recorded, and everything already tracked is still delivered.
+// Replay runs file sources with kBlock (never drop); the service runs live
+// sources with kDropOldest.
 //
-// The offline products (RTS-smoothed track) are computed when the stream
-// has ended, from the filter's history.
+// Departures. A departure opens with the first 3-D state of the pair the
+// hypothesis selector takes for a departing aircraft and ends when no new
+// state has come for DepartureOptions::end_after_s of stream time (both
+// cameras' tracks of it have ended), when it has lasted max_length_s (closed
+// and marked), or at the end of the stream. It is then smoothed (RTS) and
+// handed to the sink whole (DepartureSession): its 2-D observations from
+// preroll_s before its first state, its filtered and smoothed states. The
+// filter and the selector start afresh for the next one, so what the fusion
+// stage holds is bounded by one departure however long the pipeline runs.
+// While no camera detects anything, each tracker stage sends the fusion its
+// watermark (MultiTracker::watermark) every tick_s of frame time, so the
+// stream time moves on and a departure ends without waiting for the next
+// detection.
 
 #include <atomic>
 #include <chrono>
@@ -22,6 +36,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -62,15 +77,60 @@ struct CameraStream {
   track::TrackerOptions tracker;
 };
 
+// Why a departure was closed.
+enum class DepartureEnd {
+  kTracksEnded,  // no new 3-D state for end_after_s
+  kTooLong,      // it lasted max_length_s: closed and marked
+  kStreamEnded,  // the input ended (end of the videos, or a stop)
+};
+std::string_view ToString(DepartureEnd e);  // "tracks-ended", "too-long", "stream-ended"
+
+struct DepartureOptions {
+  // Stream time without a new 3-D state after which a departure has ended,
+  // seconds. Longer than the filter's coasting (FilterOptions::max_coast_s),
+  // so that a short loss of the aircraft does not split its departure.
+  double end_after_s = 10.0;
+  // A departure still open after this long (from its first state) is closed
+  // and marked kTooLong, seconds.
+  double max_length_s = 600.0;
+  // 2-D observations kept with a departure from before its first 3-D state
+  // (the tracks' confirmation and the selector's evidence), seconds.
+  double preroll_s = 5.0;
+  // Frame time between the watermarks a camera that releases nothing sends
+  // to the fusion stage, seconds.
+  double tick_s = 0.5;
+  std::string Validate() const;  // empty when valid, else names the field
+};
+
+// One departure as the fusion stage hands it over.
+struct DepartureSession {
+  int number = 0;            // 1, 2, ... in this pipeline's run
+  TimeNs first_state_t = 0;  // GPS time of its first and last 3-D state
+  TimeNs last_state_t = 0;
+  DepartureEnd end = DepartureEnd::kStreamEnded;
+  // Per camera (the pipeline's order, camera names and stamps): every
+  // observation from preroll_s before the first state to the close, of all
+  // the camera's hypotheses (Observation2d::fused tells the departure's).
+  std::vector<io::Track2d> tracks;
+  std::vector<fusion::FusedState> filtered, smoothed;  // segments from 0
+  fusion::FilterStats fusion_stats;
+  fusion::AssociationStats association_stats;
+  std::string smoother_error;  // empty unless smoothing failed (filtered kept)
+};
+
 // The writer stage: called on the writer thread only, in the order the
 // fusion stage produced things: time order across cameras, except a live
 // camera's late observations (PipelineOptions::max_merge_wait), which come
-// when they arrive (each camera's own observations are always in order).
+// when they arrive (each camera's own observations are always in order). A
+// departure comes after the observations and states it contains. An
+// exception thrown by a sink is caught, counted and logged
+// (PipelineResult::sink_errors); the pipeline goes on.
 class Sink {
  public:
   virtual ~Sink() = default;
   virtual void OnObservation(int camera, const io::Observation2d& obs) = 0;
   virtual void OnState(const fusion::FusedState& state) = 0;
+  virtual void OnDeparture(const DepartureSession& departure) = 0;
 };
 
 struct PipelineOptions {
@@ -97,6 +157,11 @@ struct PipelineOptions {
   // Which of each camera's tracks (Observation2d::track) is the departure:
   // only those hypotheses' detections reach the filter.
   fusion::AssociationOptions association;
+  DepartureOptions departure;
+  // Keep the whole run's 2-D tracks and 3-D states for PipelineResult
+  // (replay). The service turns it off: the departures go to the sink, and
+  // nothing grows with the time the pipeline runs.
+  bool keep_run_history = true;
   std::string Validate() const;  // empty when valid, else names the field
 };
 
@@ -121,11 +186,17 @@ struct CameraReport {
 };
 
 struct PipelineResult {
-  std::vector<io::Track2d> tracks;  // per camera, camera stamps, as tracked
+  // With keep_run_history (else empty): per camera, camera stamps, as
+  // tracked; and every departure's states one after the other, their
+  // segments numbered on through the run.
+  std::vector<io::Track2d> tracks;
   std::vector<fusion::FusedState> filtered;
   std::vector<fusion::FusedState> smoothed;
-  fusion::FilterStats fusion_stats;
-  fusion::AssociationStats association_stats;
+  int departures = 0;                          // handed to the sink
+  fusion::FilterStats fusion_stats;            // summed over the departures' filters
+  fusion::AssociationStats association_stats;  // likewise
+  std::int64_t sink_errors = 0;                // sink calls that threw
+  std::string first_sink_error;
   std::vector<CameraReport> cameras;
   QueueCounters output_queue;
   double fusion_busy_s = 0.0;
@@ -139,6 +210,7 @@ struct Progress {
   std::vector<std::int64_t> frames_read;
   std::vector<std::int64_t> expected_frames;
   std::int64_t states = 0;
+  int departures = 0;
   bool done = false;
 };
 
@@ -152,7 +224,8 @@ class Pipeline {
   Pipeline& operator=(const Pipeline&) = delete;
 
   void Start();
-  // Asks the sources to stop reading; the stages then drain and end.
+  // Interrupts the sources; the stages then drain, the departure in
+  // progress is closed (kStreamEnded) and handed to the sink, and they end.
   void RequestStop();
   // Joins every stage and returns the result (smoothing done). Call once.
   PipelineResult Wait();

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "deptrack/camera/calibration_file.hpp"
+#include "deptrack/pipeline/departure_record.hpp"
 #include "deptrack/pipeline/pipeline.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/triangulate/job.hpp"
@@ -35,18 +36,27 @@ struct ReplayOptions {
   // offsets, stamp + offset = GPS) holds for the fusion stage too.
   triangulate::JobOptions triangulation;
   std::string out_dir;  // empty: write nothing
+  // The files the calibrations were read from, in RunReplay's order (for
+  // the departures' metadata; may be empty), and the configuration text to
+  // keep with each departure (may be empty).
+  std::vector<std::string> calibration_files;
+  std::string configuration;
 };
 
 struct ReplayResult {
   PipelineResult pipeline;
   triangulate::JobResult raw;      // per-frame triangulation of the 2-D tracks
   std::vector<std::string> files;  // written
-  std::string summary;             // human-readable, also written to summary.txt
+  // One folder per departure under out_dir/departures/ (departure_record.hpp).
+  std::vector<std::string> departure_folders;
+  std::string summary;  // human-readable, also written to summary.txt
 };
 
-// The files RunReplay writes into `out_dir`: <camera>_track2d.csv per video,
-// points.csv, filtered.csv, smoothed.csv and summary.txt. Each is written
-// whole under a temporary name and renamed (core/files.hpp).
+// The files RunReplay writes into `out_dir` for the whole run:
+// <camera>_track2d.csv per video, points.csv, filtered.csv, smoothed.csv and
+// summary.txt. Each is written whole under a temporary name and renamed
+// (core/files.hpp). Each departure is also written, as it ends, to a folder
+// of its own under out_dir/departures/ (departure_record.hpp).
 std::vector<std::string> ReplayOutputFiles(const std::string& out_dir,
                                            const ReplayOptions& options);
 

@@ -481,6 +481,10 @@ class MultiTracker {
 
   TrackerStats stats() const;  // summed over the trackers; frames counted once
   int tracking() const;        // tracks running now
+  // The stamp no observation released from now on precedes (the minimum of
+  // TimeNs before the frame period is known): lets a consumer that merges
+  // cameras by time move on while this camera sees nothing.
+  TimeNs watermark() const;
   static constexpr int kDuplicateFrames = 5;
 
  private:

@@ -29,6 +29,10 @@ class FrameSource {
   virtual std::int64_t expected_frames() const = 0;
   virtual TimeBase time_base() const = 0;
   virtual std::string description() const = 0;  // e.g. the file name
+  // Called from another thread to make a Next() that is waiting for data
+  // return soon (nullopt); Next() after it returns nullopt. A file source
+  // never waits long and need not override it.
+  virtual void Interrupt() {}
 };
 
 // "green" (the dissertation's choice), "red", "blue" or "gray".

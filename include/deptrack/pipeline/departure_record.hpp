@@ -1,0 +1,99 @@
+#pragma once
+// Where tracking products go on disk, for a whole replay and for each
+// departure: the 2-D tracks, the raw per-frame triangulation of their
+// detections, the filtered and the smoothed 3-D track. A departure is one
+// folder, written atomically (files::AtomicDirectory), with a metadata file
+// (departure.json) that says what it is and what made it, and the
+// configuration it was recorded with.
+//
+// departure.json (format "deptrack-departure/1"):
+//   number, first_state_utc, last_state_utc, duration_s, end
+//   ("tracks-ended", "too-long", "stream-ended"), complete (false when it
+//   was closed for its length or by the end of the stream), software
+//   {name, version}, written_utc, site {name, file, sha256},
+//   calibrations [{camera, file, sha256, clock_offset_s}], cameras [{name,
+//   observations, detections, coasting, fused}], fusion {...FilterStats},
+//   association {...AssociationStats}, states {filtered, smoothed},
+//   smoother_error, raw_points {rows, points}, configuration (file name or
+//   null), files [{name, bytes, sha256}] (every other file of the folder).
+
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "deptrack/camera/calibration_file.hpp"
+#include "deptrack/pipeline/pipeline.hpp"
+#include "deptrack/site/site.hpp"
+#include "deptrack/triangulate/job.hpp"
+
+namespace deptrack::pipeline {
+
+// The detections of a 2-D track only: coasting rows are the tracker's
+// predictions, not measurements, and must not be triangulated.
+io::Track2d Detections(const io::Track2d& track);
+
+// The raw per-frame triangulation of the tracks' detections (empty when a
+// camera has none). `calibrations` in the tracks' order.
+triangulate::JobResult RawPoints(const std::vector<camera::CameraCalibration>& calibrations,
+                                 const std::vector<io::Track2d>& tracks, const site::Site& site,
+                                 const triangulate::JobOptions& options);
+
+// Writes <camera>_track2d.csv per track, points.csv, filtered.csv and
+// smoothed.csv to file(name); returns the names written, in that order.
+// The time base is the first track's. Throws InputError when a file cannot
+// be written.
+std::vector<std::string> WriteTrackProducts(
+    const std::function<std::string(std::string_view)>& file,
+    const std::vector<io::Track2d>& tracks, const triangulate::JobResult& raw,
+    const std::vector<fusion::FusedState>& filtered,
+    const std::vector<fusion::FusedState>& smoothed, const site::Site& site);
+
+// The file names WriteTrackProducts writes for these cameras.
+std::vector<std::string> TrackProductNames(const std::vector<std::string>& cameras);
+
+struct DepartureRecordOptions {
+  std::string root;  // departures go to root/<name>/
+  const site::Site* site = nullptr;
+  std::string site_file;  // where the site was read from (hashed), or empty
+  // The pipeline's cameras, in its order, and the files they came from
+  // (hashed; empty entries are recorded as unknown).
+  std::vector<camera::CameraCalibration> calibrations;
+  std::vector<std::string> calibration_files;
+  triangulate::JobOptions triangulation;
+  std::string configuration;  // the configuration used (TOML), stored as configuration.toml
+};
+
+// "20130726T112913.200Z-001" for departure 1 whose first state is at
+// 2013-07-26T11:29:13.2Z ("T112913.200-001" on a time-of-day base).
+std::string DepartureFolderName(const DepartureSession& d, TimeBase base);
+
+// Writes one departure under options.root; returns its folder. A name
+// already taken gets "-2", "-3", ... appended. Throws InputError (the
+// partial folder is removed) when it cannot be written, ConfigError when
+// the options lack the site or a camera's calibration.
+std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecordOptions& options);
+
+// The writer stage's sink that records every departure as a folder and
+// hands each finished folder on (to the outbox; nothing by default).
+class DepartureRecorder final : public Sink {
+ public:
+  using Handoff = std::function<void(const std::string& folder, const DepartureSession& d)>;
+  // Removes the temporary folders of departures whose writing was cut off
+  // (a kill or a power cut) from options.root. Throws ConfigError as
+  // WriteDepartureFolder.
+  explicit DepartureRecorder(DepartureRecordOptions options, Handoff handoff = {});
+  void OnObservation(int, const io::Observation2d&) override {}
+  void OnState(const fusion::FusedState&) override {}
+  void OnDeparture(const DepartureSession& d) override;
+  const std::vector<std::string>& folders() const { return folders_; }
+  int unfinished_removed() const { return unfinished_removed_; }
+
+ private:
+  DepartureRecordOptions options_;
+  Handoff handoff_;
+  std::vector<std::string> folders_;
+  int unfinished_removed_ = 0;
+};
+
+}  // namespace deptrack::pipeline

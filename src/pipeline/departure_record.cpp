@@ -1,0 +1,227 @@
+#include "deptrack/pipeline/departure_record.hpp"
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
+#include "deptrack/core/hash.hpp"
+#include "deptrack/fusion/output.hpp"
+#include "deptrack/io/tracks.hpp"
+#include "deptrack/triangulate/output.hpp"
+
+namespace deptrack::pipeline {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::ordered_json;
+
+std::string TrackName(std::string_view camera) { return std::string(camera) + "_track2d.csv"; }
+
+// A file's SHA-256, or null when there is no file to hash.
+ordered_json HashOrNull(const std::string& path) {
+  if (path.empty()) return nullptr;
+  try {
+    return hash::Sha256HexOfFile(path);
+  } catch (const InputError& e) {
+    spdlog::warn("{}", e.what());
+    return nullptr;
+  }
+}
+
+ordered_json ToJson(const fusion::FilterStats& f) {
+  return {{"measurements", f.measurements},
+          {"accepted", f.accepted},
+          {"gated", f.gated},
+          {"resets", f.resets},
+          {"segments", f.segments},
+          {"one_camera_restarts", f.one_camera_restarts},
+          {"discarded", f.discarded}};
+}
+
+ordered_json ToJson(const fusion::AssociationStats& a) {
+  return {{"offered", a.offered},       {"passed", a.passed},     {"held", a.held},
+          {"selections", a.selections}, {"switches", a.switches}, {"wholes", a.wholes}};
+}
+
+std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o, TimeBase base,
+                     const triangulate::JobResult& raw, const std::string& dir,
+                     const std::vector<std::string>& names, bool has_configuration) {
+  ordered_json j;
+  j["format"] = "deptrack-departure/1";
+  j["number"] = d.number;
+  j["first_state_utc"] = FormatUtc(d.first_state_t, base);
+  j["last_state_utc"] = FormatUtc(d.last_state_t, base);
+  j["duration_s"] = ToSeconds(d.last_state_t - d.first_state_t);
+  j["end"] = std::string(ToString(d.end));
+  j["complete"] = d.end == DepartureEnd::kTracksEnded;
+  j["software"] = {{"name", "deptrack"}, {"version", DEPTRACK_VERSION}};
+  j["written_utc"] = FormatUtc(NowUtc(), TimeBase::kUnixEpoch);
+  j["site"] = {{"name", o.site->name},
+               {"file", o.site_file.empty() ? ordered_json(nullptr) : ordered_json(o.site_file)},
+               {"sha256", HashOrNull(o.site_file)}};
+  ordered_json cals = ordered_json::array();
+  for (std::size_t i = 0; i < o.calibrations.size(); ++i) {
+    const std::string file = i < o.calibration_files.size() ? o.calibration_files[i] : "";
+    cals.push_back({{"camera", o.calibrations[i].name},
+                    {"file", file.empty() ? ordered_json(nullptr) : ordered_json(file)},
+                    {"sha256", HashOrNull(file)},
+                    {"clock_offset_s", o.calibrations[i].fit.clock_offset_s}});
+  }
+  j["calibrations"] = cals;
+  ordered_json cams = ordered_json::array();
+  for (const auto& t : d.tracks) {
+    std::int64_t det = 0, coast = 0, fused = 0;
+    for (const auto& ob : t.obs) {
+      det += ob.state == io::DetectionState::kDetected;
+      coast += ob.state == io::DetectionState::kCoasting;
+      fused += ob.fused == 1;
+    }
+    cams.push_back({{"name", t.camera},
+                    {"observations", t.obs.size()},
+                    {"detections", det},
+                    {"coasting", coast},
+                    {"fused", fused}});
+  }
+  j["cameras"] = cams;
+  j["fusion"] = ToJson(d.fusion_stats);
+  j["association"] = ToJson(d.association_stats);
+  j["states"] = {{"filtered", d.filtered.size()}, {"smoothed", d.smoothed.size()}};
+  j["smoother_error"] =
+      d.smoother_error.empty() ? ordered_json(nullptr) : ordered_json(d.smoother_error);
+  j["raw_points"] = {{"rows", raw.summary.rows}, {"points", raw.summary.points}};
+  j["configuration"] = has_configuration ? ordered_json("configuration.toml") : nullptr;
+  ordered_json files = ordered_json::array();
+  for (const auto& n : names) {
+    const std::string path = dir + "/" + n;
+    files.push_back({{"name", n},
+                     {"bytes", static_cast<std::int64_t>(fs::file_size(path))},
+                     {"sha256", hash::Sha256HexOfFile(path)}});
+  }
+  j["files"] = files;
+  return j.dump(2) + "\n";
+}
+
+}  // namespace
+
+io::Track2d Detections(const io::Track2d& t) {
+  io::Track2d d;
+  d.camera = t.camera;
+  d.base = t.base;
+  for (const auto& o : t.obs)
+    if (o.state == io::DetectionState::kDetected) d.obs.push_back(o);
+  return d;
+}
+
+triangulate::JobResult RawPoints(const std::vector<camera::CameraCalibration>& calibrations,
+                                 const std::vector<io::Track2d>& tracks, const site::Site& site,
+                                 const triangulate::JobOptions& options) {
+  std::vector<io::Track2d> detections;
+  for (const auto& t : tracks) {
+    detections.push_back(Detections(t));
+    if (detections.back().obs.empty()) return {};
+  }
+  return triangulate::RunJob(calibrations, detections, site, options);
+}
+
+std::vector<std::string> TrackProductNames(const std::vector<std::string>& cameras) {
+  std::vector<std::string> out;
+  for (const auto& c : cameras) out.push_back(TrackName(c));
+  for (const char* n : {"points.csv", "filtered.csv", "smoothed.csv"}) out.emplace_back(n);
+  return out;
+}
+
+std::vector<std::string> WriteTrackProducts(
+    const std::function<std::string(std::string_view)>& file,
+    const std::vector<io::Track2d>& tracks, const triangulate::JobResult& raw,
+    const std::vector<fusion::FusedState>& filtered,
+    const std::vector<fusion::FusedState>& smoothed, const site::Site& site) {
+  std::vector<std::string> cameras;
+  for (const auto& t : tracks) cameras.push_back(t.camera);
+  const std::vector<std::string> names = TrackProductNames(cameras);
+  for (std::size_t i = 0; i < tracks.size(); ++i) io::WriteTrack2dCsv(file(names[i]), tracks[i]);
+  const auto frame = site.Frame();
+  const auto runway = site.Runway();
+  const TimeBase base = tracks.empty() ? TimeBase::kUnixEpoch : tracks.front().base;
+  const std::size_t k = tracks.size();
+  triangulate::WritePointsCsv(file(names[k]), raw.rows, base, frame, runway);
+  fusion::WriteFusedCsv(file(names[k + 1]), filtered, frame, runway, base, "filtered");
+  fusion::WriteFusedCsv(file(names[k + 2]), smoothed, frame, runway, base, "smoothed");
+  return names;
+}
+
+std::string DepartureFolderName(const DepartureSession& d, TimeBase base) {
+  // "2013-07-26T11:29:13.200000000Z" → "20130726T112913.200Z".
+  const std::string utc = FormatUtc(d.first_state_t, base);
+  std::string compact;
+  bool fraction = false;
+  int digits = 0;
+  for (const char c : utc) {
+    if (c == '.') {
+      fraction = true;
+      compact += c;
+    } else if (fraction && c >= '0' && c <= '9') {
+      if (digits++ < 3) compact += c;
+    } else if (c != '-' && c != ':') {
+      compact += c;
+    }
+  }
+  if (base == TimeBase::kTimeOfDay) compact = "T" + compact;
+  return fmt::format("{}-{:03d}", compact, d.number);
+}
+
+std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecordOptions& o) {
+  if (o.site == nullptr) throw ConfigError("departure record: no site");
+  if (o.calibrations.size() != d.tracks.size())
+    throw ConfigError(fmt::format("departure record: {} calibrations for {} cameras",
+                                  o.calibrations.size(), d.tracks.size()));
+  for (std::size_t i = 0; i < d.tracks.size(); ++i)
+    if (o.calibrations[i].name != d.tracks[i].camera)
+      throw ConfigError(
+          fmt::format("departure record: camera {} is '{}' but its calibration is '{}'", i,
+                      d.tracks[i].camera, o.calibrations[i].name));
+  const TimeBase base = d.tracks.empty() ? TimeBase::kUnixEpoch : d.tracks.front().base;
+  const std::string name = DepartureFolderName(d, base);
+  std::string path = (fs::path(o.root) / name).string();
+  for (int k = 2; fs::exists(path); ++k)
+    path = (fs::path(o.root) / fmt::format("{}-{}", name, k)).string();
+
+  files::AtomicDirectory dir(path);
+  const auto raw = RawPoints(o.calibrations, d.tracks, *o.site, o.triangulation);
+  std::vector<std::string> names =
+      WriteTrackProducts([&](std::string_view n) { return dir.File(n); }, d.tracks, raw, d.filtered,
+                         d.smoothed, *o.site);
+  const bool has_configuration = !o.configuration.empty();
+  if (has_configuration) {
+    files::WriteFileAtomically(dir.File("configuration.toml"), o.configuration);
+    names.emplace_back("configuration.toml");
+  }
+  files::WriteFileAtomically(dir.File("departure.json"),
+                             Metadata(d, o, base, raw, dir.temp_path(), names, has_configuration));
+  dir.Commit();
+  return path;
+}
+
+DepartureRecorder::DepartureRecorder(DepartureRecordOptions options, Handoff handoff)
+    : options_(std::move(options)), handoff_(std::move(handoff)) {
+  if (options_.site == nullptr) throw ConfigError("departure record: no site");
+  if (options_.root.empty()) throw ConfigError("departure record: no folder");
+  files::EnsureWritableDirectory(options_.root, "departure folder");
+  unfinished_removed_ = files::RemoveUnfinishedDirectories(options_.root);
+  if (unfinished_removed_ > 0)
+    spdlog::warn("{}: removed {} departure folder(s) whose writing was cut off", options_.root,
+                 unfinished_removed_);
+}
+
+void DepartureRecorder::OnDeparture(const DepartureSession& d) {
+  const std::string folder = WriteDepartureFolder(d, options_);
+  folders_.push_back(folder);
+  spdlog::info("departure {} ({}, {} states): {}", d.number, ToString(d.end), d.smoothed.size(),
+               folder);
+  if (handoff_) handoff_(folder, d);
+}
+
+}  // namespace deptrack::pipeline
