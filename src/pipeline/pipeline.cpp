@@ -174,7 +174,7 @@ struct Pipeline::Impl {
         auto frame = src.Next();
         c.source_busy_s += SecondsSince(t0);
         if (!frame) break;
-        frame->mono_ns = MonotonicNs();
+        if (frame->mono_ns == 0) frame->mono_ns = MonotonicNs();  // a live source stamps its own
         if (options.realtime) {
           if (!utc0) {
             utc0 = frame->utc;

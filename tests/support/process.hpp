@@ -1,0 +1,35 @@
+#pragma once
+// Real servers for the tests, started by the tests: a child process run
+// from an argument vector (no shell), its output to a log file, and signals
+// to stop, continue or kill it. Destroying it kills and reaps it.
+#include <sys/types.h>
+
+#include <string>
+#include <vector>
+
+namespace deptrack::testing {
+
+class ChildProcess {
+ public:
+  ChildProcess(std::vector<std::string> argv, const std::string& log_path);
+  ~ChildProcess();
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+  pid_t pid() const { return pid_; }
+  void Stop();      // SIGSTOP
+  void Continue();  // SIGCONT
+  void Kill();      // SIGKILL and reap
+  bool Running();   // not yet exited
+
+ private:
+  pid_t pid_ = -1;
+};
+
+// A TCP port on 127.0.0.1 that nothing listened on a moment ago.
+int FreeTcpPort();
+
+// Waits (polling, at most timeout_s) until something accepts TCP
+// connections on 127.0.0.1:port; false on timeout.
+bool WaitForTcpPort(int port, double timeout_s);
+
+}  // namespace deptrack::testing
