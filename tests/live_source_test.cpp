@@ -97,6 +97,14 @@ double WaitFor(P pred, double timeout_s) {
   return -1;
 }
 
+// The first picture delivered after the source has recorded a loss.
+std::optional<Frame> NextAfterALoss(LiveSource& source) {
+  for (;;) {
+    auto f = source.Next();
+    if (!f || source.health().losses >= 1) return f;
+  }
+}
+
 TEST(LiveSource, DeliversAnAxisStyleMjpegStreamWithStampsAndSequenceNumbers) {
   testing::TempDir dir;
   const int port = testing::FreeTcpPort();
@@ -141,13 +149,15 @@ TEST(LiveSource, AServerKilledMidStreamIsReconnectedWhenItComesBack) {
     server = MjpegServer(port, log, Moving(320, 240));
     return Steady::now();
   });
-  const auto f = source.Next();
+  // Pictures already on their way may still come; the first after the
+  // loss is of the new connection.
+  const auto f = NextAfterALoss(source);
   const auto back = restart.get();
   ASSERT_TRUE(f);
   const double recovery_s = Since(back);
   std::printf("delivering again %.2f s after the server came back\n", recovery_s);
   EXPECT_LT(recovery_s, 10.0);  // the promise
-  EXPECT_EQ(f->index, 10);      // the sequence counts on
+  EXPECT_EQ(f->index, source.health().frames - 1);  // the sequence counts on
   const auto h = source.health();
   EXPECT_EQ(h.connects, 2);
   EXPECT_EQ(h.losses, 1);
@@ -242,6 +252,78 @@ TEST(LiveSource, PicturesOfAnotherSizeThanTheCalibrationsAreRefused) {
   EXPECT_EQ(reader.frames, 0);
   EXPECT_NE(source.health().last_error.find("320x240"), std::string::npos);
   EXPECT_NE(source.health().last_error.find("640x480"), std::string::npos);
+}
+
+// GStreamer's RTSP server (tests/support/rtsp_server.py), H.264 or JPEG.
+std::unique_ptr<ChildProcess> RtspServer(int port, const std::string& codec, const std::string& log,
+                                         int w = 320, int h = 240) {
+  auto p = std::make_unique<ChildProcess>(
+      std::vector<std::string>{
+          "/usr/bin/python3", testing::RepoPath("tests/support/rtsp_server.py"),
+          std::to_string(port), "cam", codec, std::to_string(w), std::to_string(h), "15"},
+      log);
+  if (!testing::WaitForTcpPort(port, 20)) ADD_FAILURE() << "the RTSP server did not start: " << log;
+  return p;
+}
+
+std::string RtspUrl(int port) { return "rtsp://127.0.0.1:" + std::to_string(port) + "/cam"; }
+
+TEST(LiveSource, DeliversRtspStreamsInH264AndMjpeg) {
+  for (const std::string codec : {"h264", "mjpeg"}) {
+    testing::TempDir dir;
+    const int port = testing::FreeTcpPort();
+    const std::string log = (dir.path() / "rtsp.log").string();
+    auto server = RtspServer(port, codec, log);
+    auto o = Options(port);
+    o.url = RtspUrl(port);
+    o.open_timeout_s = 5;
+    LiveSource source(o);
+    TimeNs last = 0;
+    for (int i = 0; i < 30; ++i) {
+      const auto f = source.Next();
+      ASSERT_TRUE(f) << codec << ": " << source.health().last_error << "\n"
+                     << testing::ReadFile(log);
+      EXPECT_EQ(f->plane.cols, 320);
+      EXPECT_EQ(f->plane.rows, 240);
+      EXPECT_GT(f->utc, last) << codec << " frame " << i;
+      last = f->utc;
+    }
+    const auto h = source.health();
+    std::printf("%s over RTSP: stamps from %s clock\n", codec.c_str(),
+                h.stream_clock ? "the stream's (RTCP)" : "the system");
+    // Server and client share this machine's clock: either way the stamps
+    // are of now.
+    EXPECT_LT(std::abs(ToSeconds(NowUtc() - last)), 5.0) << codec;
+    EXPECT_EQ(h.connects, 1);
+    EXPECT_EQ(h.losses, 0);
+  }
+}
+
+TEST(LiveSource, AnRtspServerKilledMidStreamIsReconnectedWhenItComesBack) {
+  testing::TempDir dir;
+  const std::string log = (dir.path() / "rtsp.log").string();
+  const int port = testing::FreeTcpPort();
+  auto server = RtspServer(port, "h264", log);
+  auto o = Options(port);
+  o.url = RtspUrl(port);
+  o.open_timeout_s = 5;
+  LiveSource source(o);
+  for (int i = 0; i < 10; ++i) ASSERT_TRUE(source.Next()) << source.health().last_error;
+  server->Kill();
+  auto restart = std::async(std::launch::async, [&] {
+    std::this_thread::sleep_for(std::chrono::seconds(3));
+    server = RtspServer(port, "h264", log);
+    return Steady::now();
+  });
+  const auto f = NextAfterALoss(source);
+  const auto back = restart.get();
+  ASSERT_TRUE(f) << source.health().last_error;
+  const double recovery_s = Since(back);
+  std::printf("RTSP: delivering again %.2f s after the server came back\n", recovery_s);
+  EXPECT_LT(recovery_s, 10.0);  // the promise
+  EXPECT_EQ(f->index, source.health().frames - 1);
+  EXPECT_EQ(source.health().connects, 2);
+  EXPECT_EQ(source.health().losses, 1);
 }
 
 // Two live cameras in the pipeline as the service runs them (frames

@@ -15,8 +15,12 @@ packages=(
   libavformat-dev libavcodec-dev libavutil-dev libswscale-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
-  # video encode/decode for simulation and replay
+  # video encode/decode for simulation and replay; ffmpeg is also the tests'
+  # HTTP MJPEG camera
   ffmpeg
+  # the tests' RTSP camera: GStreamer's RTSP server through python3-gi
+  python3-gi gir1.2-gstreamer-1.0 gir1.2-gst-rtsp-server-1.0
+  gstreamer1.0-plugins-base gstreamer1.0-plugins-good gstreamer1.0-plugins-ugly
   time
 )
 

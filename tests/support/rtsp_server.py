@@ -1,0 +1,54 @@
+#!/usr/bin/python3
+"""A real RTSP server for the tests: GStreamer's gst-rtsp-server (Debian's
+gir1.2-gst-rtsp-server-1.0, driven through python3-gi, which installs for
+/usr/bin/python3). Serves a live test picture (a moving ball on a
+changing background), encoded as H.264 or as JPEG, at rtsp://127.0.0.1:PORT/MOUNT
+to any number of clients, with RTCP sender reports (the stream's own
+clock).
+
+usage: rtsp_server.py PORT MOUNT h264|mjpeg WIDTH HEIGHT FPS
+"""
+import sys
+
+import gi
+
+gi.require_version("Gst", "1.0")
+gi.require_version("GstRtspServer", "1.0")
+from gi.repository import GLib, Gst, GstRtspServer  # noqa: E402
+
+
+def main():
+    port, mount, codec, width, height, fps = sys.argv[1:7]
+    Gst.init(None)
+    source = (
+        f"videotestsrc is-live=true pattern=ball background-color=0xff405060 "
+        f"! video/x-raw,width={width},height={height},framerate={fps}/1"
+    )
+    if codec == "h264":
+        encode = (
+            "x264enc tune=zerolatency speed-preset=ultrafast key-int-max=15 "
+            "! rtph264pay name=pay0 pt=96 config-interval=1"
+        )
+    elif codec == "mjpeg":
+        # RTP/JPEG (RFC 2435) carries 4:2:0 and 4:2:2 only.
+        encode = (
+            "videoconvert ! video/x-raw,format=I420 ! jpegenc quality=85 "
+            "! rtpjpegpay name=pay0 pt=26"
+        )
+    else:
+        sys.exit(f"unknown codec {codec}")
+    factory = GstRtspServer.RTSPMediaFactory()
+    factory.set_launch(f"( {source} ! {encode} )")
+    factory.set_shared(True)
+    server = GstRtspServer.RTSPServer()
+    server.set_address("127.0.0.1")
+    server.set_service(port)
+    server.get_mount_points().add_factory("/" + mount, factory)
+    if server.attach(None) == 0:
+        sys.exit(f"cannot listen on port {port}")
+    print(f"serving rtsp://127.0.0.1:{port}/{mount} ({codec})", flush=True)
+    GLib.MainLoop().run()
+
+
+if __name__ == "__main__":
+    main()
