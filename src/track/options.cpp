@@ -10,22 +10,13 @@
 #include <optional>
 #include <string_view>
 
-#include "core/toml_names.hpp"
+#include "core/toml_reader.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
 #include "deptrack/track/tracker.hpp"
 
 namespace deptrack::track {
 namespace {
-
-// "file:line:column" when the node knows its place, else "file".
-std::string Where(const std::string& file, const toml::source_region& src) {
-  return src.begin.line > 0 ? fmt::format("{}:{}:{}", file, src.begin.line, src.begin.column)
-                            : file;
-}
-
-template <typename E>
-using EnumNames = std::initializer_list<std::pair<std::string_view, E>>;
 
 const EnumNames<SearchMode> kSearchNames = {{"window", SearchMode::kWindow},
                                             {"full_frame", SearchMode::kFullFrame}};
@@ -35,88 +26,6 @@ const EnumNames<StartRegion> kStartRegionNames = {{"side", StartRegion::kSide},
 const EnumNames<StartSide> kSideNames = {{"left", StartSide::kLeft}, {"right", StartSide::kRight}};
 const EnumNames<CentroidMode> kCentroidNames = {{"binary", CentroidMode::kBinary},
                                                 {"intensity", CentroidMode::kIntensity}};
-
-// One reader per key type; each knows the field it fills.
-class TomlOptionReader {
- public:
-  TomlOptionReader(const toml::table& table, std::string file)
-      : table_(table), file_(std::move(file)) {}
-
-  void Int(std::string_view key, int& field) {
-    Known(key);
-    const toml::node* n = table_.get(key);
-    if (n == nullptr) return;
-    if (!n->is_integer()) WrongType(key, *n, "an integer");
-    const std::int64_t v = n->as_integer()->get();
-    if (v < -1'000'000'000 || v > 1'000'000'000) {
-      Fail(n->source(), fmt::format("key '{}' = {} is out of range", key, v));
-    }
-    field = static_cast<int>(v);
-  }
-  // Integers are accepted where a real number is expected (TOML writes 12 for 12.0).
-  void Number(std::string_view key, double& field) {
-    Known(key);
-    const toml::node* n = table_.get(key);
-    if (n == nullptr) return;
-    if (!n->is_number()) WrongType(key, *n, "a number");
-    const double v = n->value<double>().value();
-    if (!std::isfinite(v)) {
-      Fail(n->source(), fmt::format("key '{}' must be a finite number, not {}", key, v));
-    }
-    field = v;
-  }
-  void Bool(std::string_view key, bool& field) {
-    Known(key);
-    const toml::node* n = table_.get(key);
-    if (n == nullptr) return;
-    if (!n->is_boolean()) WrongType(key, *n, "a boolean (true or false)");
-    field = n->as_boolean()->get();
-  }
-  template <typename E>
-  void Enum(std::string_view key, E& field, const EnumNames<E>& names) {
-    Known(key);
-    const toml::node* n = table_.get(key);
-    if (n == nullptr) return;
-    std::string list;
-    for (const auto& [name, value] : names)
-      list += (list.empty() ? "\"" : ", \"") + std::string(name) + "\"";
-    if (!n->is_string()) WrongType(key, *n, "one of " + list);
-    const std::string& s = n->as_string()->get();
-    for (const auto& [name, value] : names) {
-      if (s == name) {
-        field = value;
-        return;
-      }
-    }
-    Fail(n->source(), fmt::format("key '{}' = \"{}\" is not one of {}", key, s, list));
-  }
-
-  // After every key was read: anything else in the table is unknown.
-  void RejectUnknown() const {
-    for (auto&& [key, node] : table_) {
-      if (std::find(known_.begin(), known_.end(), key.str()) == known_.end()) {
-        std::string list;
-        for (auto k : known_) list += (list.empty() ? "" : ", ") + std::string(k);
-        Fail(key.source(), fmt::format("unknown key '{}' (known keys: {})", key.str(), list));
-      }
-    }
-  }
-  [[noreturn]] void Fail(const toml::source_region& src, const std::string& message) const {
-    throw ConfigError(fmt::format("{}: [tracker]: {}", Where(file_, src), message));
-  }
-  const toml::source_region& source() const { return table_.source(); }
-
- private:
-  void Known(std::string_view key) { known_.push_back(key); }
-  [[noreturn]] void WrongType(std::string_view key, const toml::node& n,
-                              const std::string& expected) const {
-    Fail(n.source(), fmt::format("key '{}' must be {}, not {}", key, expected, TomlTypeName(n)));
-  }
-
-  const toml::table& table_;
-  std::string file_;
-  std::vector<std::string_view> known_;
-};
 
 // The first broken rule of a TrackerOptions: the key a person would change
 // and the message naming it.
@@ -248,9 +157,11 @@ std::string TrackerOptions::Validate() const {
   return problem ? problem->message : "";
 }
 
-TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where) {
+TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where,
+                                      toml::table* effective) {
   TrackerOptions o;
-  TomlOptionReader r(table, where);
+  TomlOptionReader r(table, where, "tracker");
+  r.EchoTo(effective);
   r.Int("frame_gap", o.frame_gap);
   r.Bool("adaptive_gap", o.adaptive_gap);
   r.Int("frame_gap_max", o.frame_gap_max);

@@ -205,7 +205,10 @@ struct TrackerOptions {
 // [tracker] TOML table → options. Unknown or mistyped keys and values that
 // Validate() rejects → ConfigError naming `where` (the file), the line and
 // the key; missing keys keep their defaults.
-TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where);
+// With `effective`, every key's value in effect (read or default) is
+// recorded there: what `deptrack run --check-config` prints.
+TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where,
+                                      toml::table* effective = nullptr);
 // The [tracker] table of a TOML file (config/tracker.toml). ConfigError
 // naming the file (and line and column) when it is missing, not TOML, has
 // no [tracker] table or a bad key.
