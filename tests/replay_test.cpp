@@ -22,6 +22,7 @@
 #include "deptrack/core/hash.hpp"
 #include "deptrack/sim/render.hpp"
 #include "deptrack/sim/scenario.hpp"
+#include "support/clip.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::pipeline {
@@ -31,52 +32,8 @@ namespace fs = std::filesystem;
 constexpr double kClockOffsetS = 0.25;
 constexpr double kClipSeconds = 8.0;
 
-struct Clip {
-  testing::TempDir dir;
-  site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
-  sim::Scenario scenario;
-  std::vector<camera::CameraCalibration> cals;
-  std::vector<std::string> videos;
-  TimeNs t_start = 0;
-
-  Clip() {
-    sim::ScenarioOptions so;
-    so.clock_offset_s = kClockOffsetS;
-    scenario = sim::MakeScenario(site, so);
-    std::vector<std::unique_ptr<camera::Camera>> cams;
-    for (auto cal : scenario.true_cameras) {
-      cal.fit.clock_offset_s = kClockOffsetS;
-      cams.push_back(cal.MakeCamera());
-      cals.push_back(cal);
-    }
-    // From the first instant the aircraft is well inside both images.
-    for (const auto& s : scenario.departure.states) {
-      bool inside = true;
-      for (size_t i = 0; i < cams.size(); ++i) {
-        const auto px = cams[i]->Project(s.p_enu_m);
-        const auto& im = cals[i].image;
-        inside = inside && px && px->x() > 40 && px->x() < im.width - 40 && px->y() > 40 &&
-                 px->y() < im.height - 40;
-      }
-      if (inside) {
-        t_start = s.t;
-        break;
-      }
-    }
-    for (size_t i = 0; i < cams.size(); ++i) {
-      sim::VideoOptions vo;
-      vo.frame_rate_hz = 15.0;
-      vo.first_frame_t = t_start + FromSeconds(0.017 * static_cast<double>(i));
-      vo.duration_s = kClipSeconds;
-      vo.clock_offset_s = kClockOffsetS;
-      vo.render = scenario.departure_render[i];
-      vo.seed = 7 + i;
-      const std::string path = (dir.path() / (cals[i].name + ".avi")).string();
-      sim::RenderVideo(*cams[i], cals[i].image, scenario.departure.states,
-                       scenario.departure_aircraft, vo, path);
-      videos.push_back(path);
-    }
-  }
+struct Clip : testing::DepartureClip {
+  Clip() : DepartureClip(kClipSeconds, kClockOffsetS) {}
 
   ReplayOptions Options(const std::string& out = "") const {
     ReplayOptions o;

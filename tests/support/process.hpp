@@ -20,6 +20,10 @@ class ChildProcess {
   void Continue();  // SIGCONT
   void Kill();      // SIGKILL and reap
   bool Running();   // not yet exited
+  void Signal(int sig);
+  // Waits at most timeout_s for it to exit; its wait status, or -1 (still
+  // running: then it is killed).
+  int Wait(double timeout_s);
 
  private:
   pid_t pid_ = -1;
