@@ -382,32 +382,35 @@ TEST(Pipeline, ASinkThatThrowsIsReportedAndThePipelineGoesOn) {
   EXPECT_FALSE(r.smoothed.empty());
 }
 
+// A live camera that delivers `frames` frames, then blocks in Next() until
+// it is interrupted (a camera with nothing to send).
+struct Blocking final : video::FrameSource {
+  std::unique_ptr<video::FrameSource> inner;
+  int frames = 0;
+  std::mutex m;
+  std::condition_variable cv;
+  bool interrupted = false;
+  std::optional<video::Frame> Next() override {
+    if (frames-- > 0) return inner->Next();
+    std::unique_lock lock(m);
+    cv.wait(lock, [&] { return interrupted; });  // a camera with nothing to send
+    return std::nullopt;
+  }
+  void Interrupt() override {
+    const std::lock_guard lock(m);
+    interrupted = true;
+    cv.notify_all();
+  }
+  camera::ImageSize size() const override { return inner->size(); }
+  std::int64_t expected_frames() const override { return -1; }
+  TimeBase time_base() const override { return TimeBase::kUnixEpoch; }
+  std::string description() const override { return "blocking"; }
+};
+
 // A live camera blocks in Next() until the pipeline is stopped: RequestStop
 // interrupts it, the stages drain, and the departure in progress is handed
 // over whole (kStreamEnded).
 TEST(Pipeline, AStopInterruptsABlockedSourceAndHandsOverTheDepartureInProgress) {
-  struct Blocking final : video::FrameSource {
-    std::unique_ptr<video::FrameSource> inner;
-    int frames = 0;
-    std::mutex m;
-    std::condition_variable cv;
-    bool interrupted = false;
-    std::optional<video::Frame> Next() override {
-      if (frames-- > 0) return inner->Next();
-      std::unique_lock lock(m);
-      cv.wait(lock, [&] { return interrupted; });  // a camera with nothing to send
-      return std::nullopt;
-    }
-    void Interrupt() override {
-      const std::lock_guard lock(m);
-      interrupted = true;
-      cv.notify_all();
-    }
-    camera::ImageSize size() const override { return inner->size(); }
-    std::int64_t expected_frames() const override { return -1; }
-    TimeBase time_base() const override { return TimeBase::kUnixEpoch; }
-    std::string description() const override { return "blocking"; }
-  };
   auto streams = Streams(200);
   for (auto& s : streams) {
     auto b = std::make_unique<Blocking>();
@@ -428,6 +431,38 @@ TEST(Pipeline, AStopInterruptsABlockedSourceAndHandsOverTheDepartureInProgress) 
   ASSERT_TRUE(r.ok());
   ASSERT_EQ(sink.departures.size(), 1u);
   EXPECT_EQ(sink.departures[0].end, DepartureEnd::kStreamEnded);
+  EXPECT_GT(sink.departures[0].smoothed.size(), 50u);
+}
+
+// Live: both cameras go quiet in the middle of a departure and stay so
+// (the cable cut, nothing closes). The departure is still closed and handed
+// over, end_after_s after their silence began plus end_after_s of stream
+// time, without a stop and with the sources still blocked.
+TEST(Pipeline, LiveADepartureClosesWhenEveryCameraHasGoneQuiet) {
+  auto streams = Streams(200);
+  for (auto& s : streams) {
+    auto b = std::make_unique<Blocking>();
+    b->inner = std::move(s.source);
+    b->frames = 90;
+    s.source = std::move(b);
+  }
+  PipelineOptions opts;
+  opts.live = true;
+  opts.max_merge_wait = std::chrono::milliseconds(100);
+  opts.departure.end_after_s = 1.0;
+  RecordingSink sink({0.0, 0.1});
+  Pipeline p(std::move(streams), opts, &sink);
+  p.Start();
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (p.progress().departures == 0 && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  const int before_stop = p.progress().departures;
+  p.RequestStop();
+  const auto r = p.Wait();
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(before_stop, 1);
+  ASSERT_EQ(sink.departures.size(), 1u);
+  EXPECT_EQ(sink.departures[0].end, DepartureEnd::kTracksEnded);
   EXPECT_GT(sink.departures[0].smoothed.size(), 50u);
 }
 

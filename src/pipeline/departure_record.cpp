@@ -93,6 +93,7 @@ std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o,
   j["smoother_error"] =
       d.smoother_error.empty() ? ordered_json(nullptr) : ordered_json(d.smoother_error);
   j["raw_points"] = {{"rows", raw.summary.rows}, {"points", raw.summary.points}};
+  j["camera_health"] = o.camera_health ? o.camera_health(d) : ordered_json(nullptr);
   j["configuration"] = has_configuration ? ordered_json("configuration.toml") : nullptr;
   ordered_json files = ordered_json::array();
   for (const auto& n : names) {

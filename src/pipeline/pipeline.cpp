@@ -1,13 +1,17 @@
 #include "deptrack/pipeline/pipeline.hpp"
 
 #include <fmt/format.h>
+#include <pthread.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <cmath>
 #include <deque>
 #include <limits>
+#include <mutex>
+#include <tuple>
 #include <variant>
+#include <vector>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/pipeline/merge.hpp"
@@ -25,6 +29,43 @@ std::int64_t MonotonicNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
       .count();
 }
+
+// The last kCapacity latencies (fusion thread writes, progress() reads).
+class LatencyWindow {
+ public:
+  static constexpr std::size_t kCapacity = 4096;
+  void Add(std::int64_t ns) {
+    const std::lock_guard lock(m_);
+    if (ring_.size() < kCapacity)
+      ring_.push_back(ns);
+    else
+      ring_[static_cast<std::size_t>(count_ % static_cast<std::int64_t>(kCapacity))] = ns;
+    ++count_;
+  }
+  // p50, p99 in ms and the number measured in all.
+  std::tuple<double, double, std::int64_t> Quantiles() const {
+    std::vector<std::int64_t> v;
+    std::int64_t n = 0;
+    {
+      const std::lock_guard lock(m_);
+      v = ring_;
+      n = count_;
+    }
+    if (v.empty()) return {std::nan(""), std::nan(""), 0};
+    const auto at = [&](double q) {
+      const auto k = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5);
+      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+      return static_cast<double>(v[k]) / 1e6;
+    };
+    const double p50 = at(0.50);
+    return {p50, at(0.99), n};
+  }
+
+ private:
+  mutable std::mutex m_;
+  std::vector<std::int64_t> ring_;
+  std::int64_t count_ = 0;
+};
 
 // What the fusion stage hands the writer.
 struct ObservationItem {
@@ -148,6 +189,9 @@ struct Pipeline::Impl {
   std::atomic<std::int64_t> states{0};
   std::atomic<int> departures{0};  // handed to the sink (writer thread)
   std::atomic<bool> done{false};
+  std::atomic<int> stages_running{0};
+  LatencyWindow latency;
+  std::int64_t pending_frame_mono_ns = 0;  // fusion thread: the pending state's frame
   bool started = false, joined = false;
   double fusion_busy_s = 0;
   std::string fusion_error;
@@ -196,18 +240,63 @@ struct Pipeline::Impl {
     bool failed = false;
     const TimeNs tick = FromSeconds(options.departure.tick_s);
     TimeNs last_sent = std::numeric_limits<TimeNs>::min();
-    while (auto frame = c.frames->Pop()) {
+    // Live: the last frame's stamp (as the tracker's watermark) and arrival.
+    TimeNs last_watermark = std::numeric_limits<TimeNs>::min();
+    std::int64_t last_frame_mono_ns = 0;
+    // The arrival of the last frames by index, for the observations the
+    // tracker releases (it holds them a few frames).
+    std::vector<std::pair<std::int64_t, std::int64_t>> arrivals(256, {-1, 0});
+    const auto silence = std::chrono::duration_cast<std::chrono::microseconds>(
+        std::chrono::duration<double>(options.departure.end_after_s));
+    const auto poll = std::chrono::duration_cast<std::chrono::microseconds>(
+        std::chrono::duration<double>(options.departure.tick_s));
+    for (;;) {
+      bool timed_out = false;
+      std::optional<video::Frame> frame =
+          options.live ? c.frames->PopFor(poll, timed_out) : c.frames->Pop();
+      if (!frame && !timed_out) break;  // the stream has ended
+      if (!frame) {
+        // Silent. After end_after_s its tracks are over: release them, then
+        // let its time run on with the monotonic clock.
+        if (failed || last_frame_mono_ns == 0 ||
+            last_watermark == std::numeric_limits<TimeNs>::min())
+          continue;
+        const std::int64_t silent_ns = MonotonicNs() - last_frame_mono_ns;
+        if (silent_ns < std::chrono::duration_cast<std::chrono::nanoseconds>(silence).count())
+          continue;
+        for (auto& obs : c.tracker->Flush()) {
+          last_sent = std::max(last_sent, obs.t);
+          c.observations->Push(std::move(obs));
+        }
+        const TimeNs w = last_watermark + silent_ns;
+        if (last_sent == std::numeric_limits<TimeNs>::min() || w - last_sent >= tick) {
+          io::Observation2d mark;
+          mark.t = w;
+          mark.state = io::DetectionState::kNone;
+          last_sent = w;
+          c.observations->Push(std::move(mark));
+        }
+        continue;
+      }
       if (failed) continue;  // drain, so the source never blocks on us
+      last_frame_mono_ns = frame->mono_ns;
+      arrivals[static_cast<std::size_t>(frame->index) % arrivals.size()] = {frame->index,
+                                                                            frame->mono_ns};
       try {
         const auto t0 = Clock::now();
         auto released = c.tracker->Process(*frame);
         c.tracker_busy_s += SecondsSince(t0);
         for (auto& obs : released) {
           last_sent = std::max(last_sent, obs.t);
+          if (obs.frame >= 0) {
+            const auto& a = arrivals[static_cast<std::size_t>(obs.frame) % arrivals.size()];
+            if (a.first == obs.frame) obs.frame_mono_ns = a.second;
+          }
           c.observations->Push(std::move(obs));
         }
         // Nothing seen for a while: say how far this camera's stream is.
         const TimeNs w = c.tracker->watermark();
+        last_watermark = w;
         if (released.empty() && w != std::numeric_limits<TimeNs>::min() &&
             (last_sent == std::numeric_limits<TimeNs>::min() || w - last_sent >= tick)) {
           io::Observation2d mark;
@@ -267,9 +356,16 @@ struct Pipeline::Impl {
 
   // Hands the departure in progress to the writer; the next one starts
   // with a fresh filter and selector.
+  // A state goes to the writer; its latency from its frame's arrival is
+  // counted.
+  void EmitState(const fusion::FusedState& state) {
+    if (pending_frame_mono_ns > 0) latency.Add(MonotonicNs() - pending_frame_mono_ns);
+    output->Push(state);
+  }
+
   void CloseDeparture(DepartureEnd why, std::optional<fusion::FusedState>& pending) {
     if (pending) {
-      output->Push(*pending);
+      EmitState(*pending);
       pending.reset();
     }
     if (!open) return;
@@ -332,6 +428,7 @@ struct Pipeline::Impl {
     if (outcome == fusion::Outcome::kAccepted || outcome == fusion::Outcome::kInitialised ||
         (outcome == fusion::Outcome::kReset && filter->Current())) {
       pending = filter->Current();
+      pending_frame_mono_ns = obs.frame_mono_ns;
       if (!open) OpenDeparture(pending->t);
       last_new_state_t = pending->t;
       states.store(past_states + static_cast<std::int64_t>(filter->Filtered().size()));
@@ -375,7 +472,7 @@ struct Pipeline::Impl {
       }
       if (!open) TrimPreroll(t);
       if (pending && t > pending->t) {
-        output->Push(*pending);
+        EmitState(*pending);
         pending.reset();
       }
       if (IsTick(obs)) continue;
@@ -501,12 +598,24 @@ void Pipeline::Start() {
   impl_->started = true;
   impl_->t_start = Clock::now();
   auto& im = *impl_;
-  im.threads.emplace_back([&im] { im.WriterLoop(); });
-  im.threads.emplace_back([&im] { im.FusionLoop(); });
+  // Each stage counts itself out when its thread ends (for a watchdog).
+  // Threads are named ("src:master", "track:master", "fusion", "writer";
+  // at most 15 characters) for top -H, gdb and the CPU split by stage
+  // (bench/service_load.sh).
+  const auto stage = [&im](std::string name, auto body) {
+    im.stages_running.fetch_add(1);
+    im.threads.emplace_back([&im, body, name = name.substr(0, 15)] {
+      pthread_setname_np(pthread_self(), name.c_str());
+      body();
+      im.stages_running.fetch_sub(1);
+    });
+  };
+  stage("writer", [&im] { im.WriterLoop(); });
+  stage("fusion", [&im] { im.FusionLoop(); });
   for (auto& c : im.cams) {
     Impl::Camera* cam = c.get();
-    im.threads.emplace_back([&im, cam] { im.TrackerLoop(*cam); });
-    im.threads.emplace_back([&im, cam] { im.SourceLoop(*cam); });
+    stage("track:" + cam->stream.name, [&im, cam] { im.TrackerLoop(*cam); });
+    stage("src:" + cam->stream.name, [&im, cam] { im.SourceLoop(*cam); });
   }
 }
 
@@ -562,7 +671,11 @@ Progress Pipeline::progress() const {
   for (const auto& c : impl_->cams) {
     p.frames_read.push_back(c->frames_read.load());
     p.expected_frames.push_back(c->expected_frames);
+    p.frames_dropped.push_back(c->frames->counters().dropped);
   }
+  std::tie(p.latency_p50_ms, p.latency_p99_ms, p.latency_samples) = impl_->latency.Quantiles();
+  p.stages_running = impl_->stages_running.load();
+  p.stages_total = static_cast<int>(2 + 2 * impl_->cams.size());
   p.states = impl_->states.load();
   p.departures = impl_->departures.load();
   p.done = impl_->done.load();

@@ -165,9 +165,9 @@ std::string FormatReplaySummary(const ReplayResult& r) {
       a.offered, a.passed, a.held, a.selections, a.switches, a.wholes, f.discarded, unordered);
   s += fmt::format("departures: {}{}{}\n", p.departures,
                    r.departure_folders.empty() ? "" : ", each in a folder under departures/",
-                   p.sink_errors > 0 ? fmt::format("; {} NOT RECORDED: {}", p.sink_errors,
-                                                   p.first_sink_error)
-                                     : "");
+                   p.sink_errors > 0
+                       ? fmt::format("; {} NOT RECORDED: {}", p.sink_errors, p.first_sink_error)
+                       : "");
   s += fmt::format("raw triangulation: {} rows, {} points, {} monocular, {} inconsistent\n",
                    r.raw.summary.rows, r.raw.summary.points, r.raw.summary.monocular,
                    r.raw.summary.inconsistent);

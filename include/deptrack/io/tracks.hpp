@@ -42,6 +42,9 @@ struct Observation2d {
   // 1: the stereo fusion took it as the departing aircraft's; 0: it did
   // not (another hypothesis was selected); -1: not known.
   int fused = -1;
+  // Steady-clock time its frame arrived (live latency), 0 = not known. Not
+  // written to any file.
+  std::int64_t frame_mono_ns = 0;
 };
 
 struct Track2d {

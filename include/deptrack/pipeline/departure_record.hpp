@@ -14,10 +14,12 @@
 //   calibrations [{camera, file, sha256, clock_offset_s}], cameras [{name,
 //   observations, detections, coasting, fused}], fusion {...FilterStats},
 //   association {...AssociationStats}, states {filtered, smoothed},
-//   smoother_error, raw_points {rows, points}, configuration (file name or
+//   smoother_error, raw_points {rows, points}, camera_health (what the
+//   options' camera_health gave, or null), configuration (file name or
 //   null), files [{name, bytes, sha256}] (every other file of the folder).
 
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -62,6 +64,9 @@ struct DepartureRecordOptions {
   std::vector<std::string> calibration_files;
   triangulate::JobOptions triangulation;
   std::string configuration;  // the configuration used (TOML), stored as configuration.toml
+  // The cameras' health over the departure (the live service's link
+  // counters), called on the writer thread as each departure is written.
+  std::function<nlohmann::ordered_json(const DepartureSession&)> camera_health;
 };
 
 // "20130726T112913.200Z-001" for departure 1 whose first state is at

@@ -33,6 +33,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -147,6 +148,13 @@ struct PipelineOptions {
   // observation older than what was already fused is then written but not
   // fused, and counted. Zero waits forever (replay: strict time order).
   std::chrono::milliseconds max_merge_wait{0};
+  // Live cameras: a camera that has delivered no frame for
+  // departure.end_after_s releases what its tracker holds and its stream
+  // time goes on with the monotonic clock (watermarks from its last frame's
+  // stamp plus the time since it arrived), so a departure in progress is
+  // closed and written when every camera has gone quiet, not only when one
+  // comes back. Off in replay, where time is the files' alone.
+  bool live = false;
   // Floor of the σ of a detected centroid given to fusion, pixels: the
   // tracker's measured σ (Observation2d::sigma_px) is used where larger. The
   // floor also covers what the motion model does not (a departure's
@@ -209,6 +217,14 @@ struct PipelineResult {
 struct Progress {
   std::vector<std::int64_t> frames_read;
   std::vector<std::int64_t> expected_frames;
+  std::vector<std::int64_t> frames_dropped;  // by the frame queue (live: a slow tracker)
+  // From a frame's arrival to the 3-D state it made leaving the fusion
+  // stage, over the last (at most 4096) states, ms; NaN before the first.
+  double latency_p50_ms = std::numeric_limits<double>::quiet_NaN();
+  double latency_p99_ms = std::numeric_limits<double>::quiet_NaN();
+  std::int64_t latency_samples = 0;  // states measured since the start
+  int stages_running = 0;            // stage threads not yet ended (of stages_total)
+  int stages_total = 0;
   std::int64_t states = 0;
   int departures = 0;
   bool done = false;

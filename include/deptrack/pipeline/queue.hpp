@@ -95,6 +95,12 @@ class BoundedQueue {
     timed_out = false;
     if (ended_) return std::nullopt;
     std::optional<T> item;
+    if (policy_ == OverflowPolicy::kDropOldest) {
+      while (buffer_.size_approx() > capacity_ && buffer_.try_dequeue(item)) {
+        if (!item) return End();
+        dropped_.fetch_add(1, std::memory_order_relaxed);
+      }
+    }
     if (!buffer_.wait_dequeue_timed(item, timeout)) {
       timed_out = true;
       return std::nullopt;
