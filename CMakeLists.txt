@@ -31,6 +31,10 @@ find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+# The health endpoint: cpp-httplib serves, prometheus-cpp writes the text format.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(prometheus-cpp CONFIG REQUIRED)
 find_path(READERWRITERQUEUE_INCLUDE_DIR readerwriterqueue/readerwritercircularbuffer.h REQUIRED)
 
 # Warnings are errors on our code only; third-party headers come in as SYSTEM.
@@ -79,10 +83,11 @@ target_compile_definitions(deptrack_lib PUBLIC DEPTRACK_VERSION="${PROJECT_VERSI
 target_link_libraries(deptrack_lib PUBLIC Eigen3::Eigen Ceres::ceres ${GeographicLib_LIBRARIES}
                                           spdlog::spdlog fmt::fmt tomlplusplus::tomlplusplus
                                           ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBAV
-                                          OpenSSL::Crypto nlohmann_json::nlohmann_json)
+                                          OpenSSL::Crypto nlohmann_json::nlohmann_json PkgConfig::SYSTEMD)
 target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS}
                                                       ${OpenCV_INCLUDE_DIRS}
                                                       ${READERWRITERQUEUE_INCLUDE_DIR})
+target_link_libraries(deptrack_lib PRIVATE PkgConfig::HTTPLIB prometheus-cpp::core)
 
 # The executable: main only dispatches subcommands (src/app/).
 file(GLOB DEPTRACK_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/app/*.cpp)

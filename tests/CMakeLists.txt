@@ -21,6 +21,9 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
   gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endforeach()
 
+# The health endpoint's tests ask it over HTTP with cpp-httplib's client.
+target_link_libraries(service_test PRIVATE PkgConfig::HTTPLIB)
+
 # The fuzz targets' bodies (fuzz/*.cpp) compiled without libFuzzer into the
 # regression test, which replays fuzz/corpus/<target>/ and fuzz/crashes/<target>/.
 file(GLOB DEPTRACK_FUZZ_TARGET_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/fuzz/*.cpp)

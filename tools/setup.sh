@@ -12,6 +12,7 @@ packages=(
   libspdlog-dev libfmt-dev libcurl4-openssl-dev libv4l-dev
   libtomlplusplus-dev libcli11-dev libreaderwriterqueue-dev
   libzip-dev libsqlite3-dev libsystemd-dev libssl-dev nlohmann-json3-dev
+  libcpp-httplib-dev prometheus-cpp-dev
   libavformat-dev libavcodec-dev libavutil-dev libswscale-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev

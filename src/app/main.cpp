@@ -2,8 +2,10 @@
 // that reach here are reported in one line and mapped to an exit code.
 
 #include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/sinks/systemd_sink.h>
 #include <spdlog/spdlog.h>
 
+#include <cstdlib>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -81,9 +83,16 @@ int main(int argc, char** argv) {
     return kExitUsage;
   }
   // Logs go to stderr so that stdout carries only the command's output.
-  spdlog::set_default_logger(spdlog::stderr_color_mt("deptrack"));
+  // Under systemd (its journal is our stderr) messages go to the journal
+  // with their priority; Ceres's glog output with them (InitLogging).
+  if (std::getenv("JOURNAL_STREAM") != nullptr) {
+    spdlog::set_default_logger(spdlog::systemd_logger_mt("deptrack", "deptrack"));
+    spdlog::set_pattern("%v");
+  } else {
+    spdlog::set_default_logger(spdlog::stderr_color_mt("deptrack"));
+    spdlog::set_pattern("%^%l%$: %v");
+  }
   spdlog::set_level(spdlog::level::from_str(log_level));
-  spdlog::set_pattern("%^%l%$: %v");
   for (auto& [sub, run] : runners) {
     if (!sub->parsed()) continue;
     try {

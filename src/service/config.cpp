@@ -1,0 +1,298 @@
+#include "deptrack/service/config.hpp"
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include <cstdlib>
+#include <ctime>
+#include <filesystem>
+#include <set>
+#include <sstream>
+
+#include "core/toml_reader.hpp"
+#include "deptrack/calib/site_consistency.hpp"
+#include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
+
+namespace deptrack::service {
+namespace {
+
+namespace fs = std::filesystem;
+
+const EnumNames<video::Plane> kPlaneNames = {{"green", video::Plane::kGreen},
+                                             {"red", video::Plane::kRed},
+                                             {"blue", video::Plane::kBlue},
+                                             {"gray", video::Plane::kGray}};
+
+std::string Resolve(const std::string& config_file, const std::string& path) {
+  if (path.empty() || fs::path(path).is_absolute()) return path;
+  return (fs::path(files::ParentDirectory(config_file)) / path).lexically_normal().string();
+}
+
+// "HH:MM" → minutes after midnight.
+int ParseClock(const TomlOptionReader& r, std::string_view key, const std::string& text) {
+  int h = -1, m = -1;
+  char colon = 0;
+  std::istringstream in(text);
+  in >> h >> colon >> m;
+  if (!in || colon != ':' || !in.eof() || h < 0 || h > 24 || m < 0 || m > 59 || (h == 24 && m))
+    r.Fail(r.table().get(key) ? r.table().get(key)->source() : r.source(),
+           fmt::format("key '{}' = \"{}\" is not a time of day \"HH:MM\" (00:00 to 24:00)", key,
+                       text));
+  return h * 60 + m;
+}
+
+const toml::table* SubTable(const toml::table& doc, std::string_view name,
+                            const std::string& file) {
+  const toml::node* n = doc.get(name);
+  if (n == nullptr) return nullptr;
+  if (!n->is_table())
+    throw ConfigError(fmt::format("{}: '{}' must be a table [{}], not {}", Where(file, n->source()),
+                                  name, name, TomlTypeName(*n)));
+  return n->as_table();
+}
+
+}  // namespace
+
+ServiceConfig LoadServiceConfig(const std::string& path) {
+  ServiceConfig c;
+  c.file = path;
+  c.text = files::ReadTextFile(path, "service configuration", files::kMaxConfigBytes,
+                               files::Kind::kConfig);
+  toml::table doc;
+  try {
+    doc = toml::parse(files::StripBom(c.text), path);
+  } catch (const toml::parse_error& e) {
+    const auto& b = e.source().begin;
+    throw ConfigError(
+        fmt::format("{}:{}:{}: TOML syntax error: {}", path, b.line, b.column, e.description()));
+  }
+  for (auto&& [key, node] : doc) {
+    static const std::set<std::string, std::less<>> kTables = {"service",   "hours",   "pipeline",
+                                                               "departure", "tracker", "camera"};
+    if (!kTables.count(key.str()))
+      throw ConfigError(
+          fmt::format("{}: unknown table '{}' (known: [service], [hours], [pipeline], [departure], "
+                      "[tracker], [[camera]])",
+                      Where(path, key.source()), key.str()));
+  }
+  toml::table effective;
+  const toml::table empty;
+
+  {  // [service]
+    const toml::table* t = SubTable(doc, "service", path);
+    if (!t) throw ConfigError(path + ": no [service] table (site and data_dir are required)");
+    TomlOptionReader r(*t, path, "service");
+    toml::table echo;
+    r.EchoTo(&echo);
+    r.String("site", c.site);
+    r.String("data_dir", c.data_dir);
+    r.String("status_file", c.status_file);
+    r.Number("status_interval_s", c.status_interval_s);
+    r.Number("ready_timeout_s", c.ready_timeout_s);
+    r.String("http_address", c.http_address);
+    r.Int("http_port", c.http_port);
+    r.RejectUnknown();
+    if (c.site.empty()) r.Fail(r.source(), "key 'site' (the site file) is required");
+    if (c.data_dir.empty()) r.Fail(r.source(), "key 'data_dir' (where departures go) is required");
+    if (!(c.status_interval_s >= 0.1 && c.status_interval_s <= 60))
+      r.Fail(t->get("status_interval_s")->source(),
+             "key 'status_interval_s' must be in [0.1, 60] s");
+    if (!(c.ready_timeout_s >= 0 && c.ready_timeout_s <= 3600))
+      r.Fail(t->get("ready_timeout_s")->source(), "key 'ready_timeout_s' must be in [0, 3600] s");
+    if (c.http_port < 0 || c.http_port > 65535)
+      r.Fail(t->get("http_port")->source(),
+             "key 'http_port' must be in [0, 65535] (0: no endpoint)");
+    if (c.http_port != 0 && c.http_address.empty())
+      r.Fail(t->get("http_address")->source(), "key 'http_address' must name an address");
+    c.site = Resolve(path, c.site);
+    c.data_dir = Resolve(path, c.data_dir);
+    c.status_file = c.status_file.empty() ? (fs::path(c.data_dir) / "status.json").string()
+                                          : Resolve(path, c.status_file);
+    echo.insert_or_assign("site", c.site);
+    echo.insert_or_assign("data_dir", c.data_dir);
+    echo.insert_or_assign("status_file", c.status_file);
+    effective.insert("service", std::move(echo));
+  }
+  {  // [hours]
+    const toml::table* t = SubTable(doc, "hours", path);
+    TomlOptionReader r(t ? *t : empty, path, "hours");
+    toml::table echo;
+    r.EchoTo(&echo);
+    std::string start = "00:00", end = "00:00";
+    r.String("time_zone", c.hours.time_zone);
+    r.String("start", start);
+    r.String("end", end);
+    r.RejectUnknown();
+    c.hours.start_min = ParseClock(r, "start", start);
+    c.hours.end_min = ParseClock(r, "end", end);
+    if (!c.hours.time_zone.empty()) {
+      const fs::path zone = fs::path("/usr/share/zoneinfo") / c.hours.time_zone;
+      if (c.hours.time_zone.find("..") != std::string::npos || !fs::is_regular_file(zone))
+        r.Fail(t->get("time_zone")->source(),
+               fmt::format("key 'time_zone' = \"{}\" is not a zone of the tz database "
+                           "(/usr/share/zoneinfo; e.g. \"America/Chicago\")",
+                           c.hours.time_zone));
+    }
+    effective.insert("hours", std::move(echo));
+  }
+  {  // [pipeline]
+    const toml::table* t = SubTable(doc, "pipeline", path);
+    TomlOptionReader r(t ? *t : empty, path, "pipeline");
+    toml::table echo;
+    r.EchoTo(&echo);
+    auto& p = c.pipeline;
+    p.frame_policy = pipeline::OverflowPolicy::kDropOldest;
+    p.max_merge_wait = std::chrono::milliseconds(200);
+    p.keep_run_history = false;
+    p.live = true;
+    int queue = static_cast<int>(p.frame_queue_capacity);
+    int wait_ms = static_cast<int>(p.max_merge_wait.count());
+    r.Enum("plane", c.plane, kPlaneNames);
+    r.Bool("runway_start_region", c.runway_start_region);
+    r.Int("frame_queue_capacity", queue);
+    r.Int("max_merge_wait_ms", wait_ms);
+    r.Number("pixel_sigma_px", p.pixel_sigma_px);
+    r.RejectUnknown();
+    if (queue < 1 || queue > 1024)
+      r.Fail(t->get("frame_queue_capacity")->source(),
+             "key 'frame_queue_capacity' must be in [1, 1024]");
+    if (wait_ms < 1 || wait_ms > 10000)
+      r.Fail(t->get("max_merge_wait_ms")->source(),
+             "key 'max_merge_wait_ms' must be in [1, 10000] (live cameras must not be waited for "
+             "without end)");
+    p.frame_queue_capacity = static_cast<std::size_t>(queue);
+    p.max_merge_wait = std::chrono::milliseconds(wait_ms);
+    if (!(p.pixel_sigma_px > 0 && p.pixel_sigma_px <= 100))
+      r.Fail(t->get("pixel_sigma_px")->source(), "key 'pixel_sigma_px' must be in (0, 100]");
+    effective.insert("pipeline", std::move(echo));
+  }
+  {  // [departure]
+    const toml::table* t = SubTable(doc, "departure", path);
+    TomlOptionReader r(t ? *t : empty, path, "departure");
+    toml::table echo;
+    r.EchoTo(&echo);
+    auto& d = c.pipeline.departure;
+    r.Number("end_after_s", d.end_after_s);
+    r.Number("max_length_s", d.max_length_s);
+    r.Number("preroll_s", d.preroll_s);
+    r.RejectUnknown();
+    if (const auto why = d.Validate(); !why.empty()) r.Fail(r.source(), why);
+    effective.insert("departure", std::move(echo));
+  }
+  {  // [tracker]
+    const toml::table* t = SubTable(doc, "tracker", path);
+    toml::table echo;
+    c.tracker = track::TrackerOptionsFromToml(t ? *t : empty, path, &echo);
+    effective.insert("tracker", std::move(echo));
+  }
+  {  // [[camera]]
+    const toml::node* n = doc.get("camera");
+    if (n == nullptr || !n->is_array_of_tables())
+      throw ConfigError(fmt::format(
+          "{}: the cameras are [[camera]] tables (name, url, calibration), at least two",
+          n ? Where(path, n->source()) : path));
+    toml::array echo_cameras;
+    std::set<std::string> names;
+    for (const toml::node& cam : *n->as_array()) {
+      const toml::table& t = *cam.as_table();
+      TomlOptionReader r(t, path, "camera");
+      toml::table echo;
+      r.EchoTo(&echo);
+      CameraConfig cc;
+      auto& s = cc.source;
+      r.String("name", s.name);
+      r.String("url", s.url);
+      r.String("calibration", cc.calibration);
+      r.Number("open_timeout_s", s.open_timeout_s);
+      r.Number("stall_after_s", s.stall_after_s);
+      r.Number("frozen_after_s", s.frozen_after_s);
+      r.Number("backoff_initial_s", s.backoff_initial_s);
+      r.Number("backoff_max_s", s.backoff_max_s);
+      r.String("rtsp_transport", s.rtsp_transport);
+      r.RejectUnknown();
+      if (s.name.empty()) r.Fail(t.source(), "key 'name' is required");
+      if (!names.insert(s.name).second)
+        r.Fail(t.get("name")->source(), fmt::format("camera '{}' is configured twice", s.name));
+      if (s.url.empty())
+        r.Fail(t.source(), fmt::format("camera '{}': key 'url' is required", s.name));
+      if (cc.calibration.empty())
+        r.Fail(t.source(), fmt::format("camera '{}': key 'calibration' is required", s.name));
+      s.plane = c.plane;
+      s.size = {1, 1};  // checked here with a placeholder; the calibration's replaces it
+      if (const auto why = s.Validate(); !why.empty())
+        r.Fail(t.source(), fmt::format("camera '{}': {}", s.name, why));
+      cc.calibration = Resolve(path, cc.calibration);
+      echo.insert_or_assign("url", video::RedactUrl(s.url));
+      echo.insert_or_assign("calibration", cc.calibration);
+      echo_cameras.push_back(std::move(echo));
+      c.cameras.push_back(std::move(cc));
+    }
+    if (c.cameras.size() < 2)
+      throw ConfigError(fmt::format("{}: {} [[camera]] table(s); the stereo pair needs two",
+                                    Where(path, n->source()), c.cameras.size()));
+    effective.insert("camera", std::move(echo_cameras));
+  }
+  std::ostringstream out;
+  out << toml::toml_formatter(effective) << "\n";
+  c.effective = out.str();
+  return c;
+}
+
+ServiceSetup LoadServiceSetup(const std::string& path) {
+  ServiceSetup s;
+  s.config = LoadServiceConfig(path);
+  // A file the configuration names that cannot be read is a configuration
+  // error (exit 78: systemd does not restart into it again).
+  const auto load = [&](const std::string& what, auto&& f) {
+    try {
+      return f();
+    } catch (const InputError& e) {  // ConfigError too
+      throw ConfigError(fmt::format("{}: {}: {}", path, what, e.what()));
+    }
+  };
+  s.site = load("[service] site", [&] { return site::LoadSite(s.config.site); });
+  for (auto& cam : s.config.cameras) {
+    camera::CameraCalibration cal = load(fmt::format("camera '{}' calibration", cam.source.name),
+                                         [&] { return camera::LoadCalibration(cam.calibration); });
+    if (cal.name != cam.source.name)
+      throw ConfigError(fmt::format("{}: camera '{}' has the calibration of camera '{}' ({})", path,
+                                    cam.source.name, cal.name, cam.calibration));
+    calib::CheckCalibrationAgainstSite(cal, cam.calibration, s.site);
+    cam.source.size = cal.image;
+    s.calibrations.push_back(std::move(cal));
+  }
+  return s;
+}
+
+void ApplyTimeZone(const OperatingHours& hours) {
+  if (hours.time_zone.empty()) return;
+  if (!fs::is_regular_file(fs::path("/usr/share/zoneinfo") / hours.time_zone))
+    throw ConfigError(fmt::format("time zone '{}' is not in the tz database", hours.time_zone));
+  ::setenv("TZ", (":" + hours.time_zone).c_str(), 1);
+  ::tzset();
+}
+
+namespace {
+std::tm Local(TimeNs utc) {
+  const std::time_t t = static_cast<std::time_t>(utc / kNsPerSecond);
+  std::tm tm{};
+  ::localtime_r(&t, &tm);
+  return tm;
+}
+}  // namespace
+
+bool InOperatingHours(const OperatingHours& hours, TimeNs utc) {
+  if (hours.Always()) return true;
+  const std::tm tm = Local(utc);
+  const int m = tm.tm_hour * 60 + tm.tm_min;
+  if (hours.start_min < hours.end_min) return m >= hours.start_min && m < hours.end_min;
+  return m >= hours.start_min || m < hours.end_min;  // across midnight
+}
+
+std::string LocalDay(TimeNs utc) {
+  const std::tm tm = Local(utc);
+  return fmt::format("{:04d}-{:02d}-{:02d}", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday);
+}
+
+}  // namespace deptrack::service

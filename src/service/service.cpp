@@ -1,0 +1,360 @@
+#include "deptrack/service/service.hpp"
+
+#include <fmt/format.h>
+#include <signal.h>
+#include <spdlog/spdlog.h>
+#include <systemd/sd-daemon.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <filesystem>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+
+#include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
+#include "deptrack/pipeline/departure_record.hpp"
+#include "deptrack/service/config.hpp"
+#include "deptrack/service/health.hpp"
+#include "deptrack/track/start_region.hpp"
+
+namespace deptrack::service {
+namespace {
+
+using Steady = std::chrono::steady_clock;
+using nlohmann::ordered_json;
+
+// What departures the service has recorded (the recorder's hand-off runs
+// on the writer thread; the main loop reads).
+struct Tally {
+  std::mutex m;
+  std::string day;  // LocalDay of the count
+  int today = 0;
+  int total = 0;
+  std::string last_folder;
+  void Add(const std::string& folder) {
+    const std::lock_guard lock(m);
+    const std::string d = LocalDay(NowUtc());
+    if (d != day) {
+      day = d;
+      today = 0;
+    }
+    ++today;
+    ++total;
+    last_folder = folder;
+  }
+};
+
+// The start of a departure folder's name ("20130726T115955.816Z-001"),
+// or nothing for any other name.
+std::optional<TimeNs> FolderStart(const std::string& name) {
+  if (name.size() < 20 || name[8] != 'T' || name[15] != '.' || name[19] != 'Z') return std::nullopt;
+  const std::string iso = name.substr(0, 4) + "-" + name.substr(4, 2) + "-" + name.substr(6, 2) +
+                          "T" + name.substr(9, 2) + ":" + name.substr(11, 2) + ":" +
+                          name.substr(13, 2) + name.substr(15, 5);
+  const auto t = ParseUtc(iso);
+  if (!t) return std::nullopt;
+  return t->t;
+}
+
+// Departures already on disk that started today (local day): a restart
+// does not reset the day's count.
+void CountToday(Tally& t, const std::string& root) {
+  const std::string today = LocalDay(NowUtc());
+  t.day = today;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(root, ec)) {
+    const std::string name = e.path().filename().string();
+    if (!e.is_directory(ec) || name.front() == '.') continue;
+    if (const auto start = FolderStart(name); start && LocalDay(*start) == today) ++t.today;
+  }
+}
+
+// One run of the pipeline on the configured cameras.
+struct Running {
+  std::vector<std::unique_ptr<camera::Camera>> models;
+  std::vector<video::LiveSource*> sources;  // owned by the pipeline
+  std::vector<std::string> names;           // the cameras', in that order
+  std::unique_ptr<pipeline::DepartureRecorder> recorder;
+  std::unique_ptr<pipeline::Pipeline> pipeline;
+  Steady::time_point started = Steady::now();
+  std::vector<std::int64_t> last_frames;  // for fps
+  Steady::time_point last_sample = Steady::now();
+  // The link counters when the last departure was written (or the cameras
+  // started): a departure's metadata gets what changed since (writer thread).
+  std::vector<video::LiveSourceHealth> health_base;
+  std::vector<std::int64_t> dropped_base;
+  TimeNs health_since = NowUtc();
+};
+
+// The cameras' health since the previous departure was written (or the
+// cameras started): the window that holds this departure.
+ordered_json HealthSinceLast(Running& r) {
+  const auto progress = r.pipeline->progress();
+  ordered_json cams = ordered_json::array();
+  for (std::size_t i = 0; i < r.sources.size(); ++i) {
+    const auto h = r.sources[i]->health();
+    const auto& b = r.health_base[i];
+    const std::int64_t dropped = progress.frames_dropped[i];
+    cams.push_back({{"name", r.names[i]},
+                    {"state", std::string(video::ToString(h.state))},
+                    {"frames", h.frames - b.frames},
+                    {"reconnects", h.losses - b.losses},
+                    {"stalls", h.stalls - b.stalls},
+                    {"frozen", h.frozen - b.frozen},
+                    {"failed_connects", h.failed_opens - b.failed_opens},
+                    {"refused", h.refused - b.refused},
+                    {"frames_dropped", dropped - r.dropped_base[i]},
+                    {"stream_clock", h.stream_clock}});
+    r.health_base[i] = h;
+    r.dropped_base[i] = dropped;
+  }
+  const TimeNs now = NowUtc();
+  ordered_json j = {{"since_utc", FormatUtc(r.health_since, TimeBase::kUnixEpoch)},
+                    {"until_utc", FormatUtc(now, TimeBase::kUnixEpoch)},
+                    {"cameras", cams}};
+  r.health_since = now;
+  return j;
+}
+
+std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally) {
+  auto r = std::make_unique<Running>();
+  std::vector<pipeline::CameraStream> streams;
+  for (std::size_t i = 0; i < s.config.cameras.size(); ++i) {
+    const auto& cc = s.config.cameras[i];
+    const auto& cal = s.calibrations[i];
+    pipeline::CameraStream st;
+    st.name = cc.source.name;
+    r->models.push_back(cal.MakeCamera());
+    st.camera = r->models.back().get();
+    st.clock_offset_s = cal.fit.clock_offset_s;
+    st.tracker = s.config.tracker;
+    if (s.config.runway_start_region)
+      st.tracker =
+          track::WithRunwayStartRegion(s.config.tracker, *st.camera, cal.image, s.site.Runway());
+    auto src = std::make_unique<video::LiveSource>(cc.source);
+    r->sources.push_back(src.get());
+    r->names.push_back(cc.source.name);
+    st.source = std::move(src);
+    streams.push_back(std::move(st));
+  }
+  pipeline::DepartureRecordOptions ro;
+  ro.root = s.config.data_dir + "/departures";
+  ro.site = &s.site;
+  ro.site_file = s.config.site;
+  ro.calibrations = s.calibrations;
+  for (const auto& c : s.config.cameras) ro.calibration_files.push_back(c.calibration);
+  ro.configuration = s.config.text;
+  Running* self = r.get();
+  ro.camera_health = [self](const pipeline::DepartureSession&) { return HealthSinceLast(*self); };
+  r->health_base.resize(s.config.cameras.size());
+  r->dropped_base.assign(s.config.cameras.size(), 0);
+  r->recorder = std::make_unique<pipeline::DepartureRecorder>(
+      std::move(ro), [&tally](const std::string& folder, const pipeline::DepartureSession&) {
+        tally.Add(folder);
+      });
+  r->pipeline = std::make_unique<pipeline::Pipeline>(std::move(streams), s.config.pipeline,
+                                                     r->recorder.get());
+  r->pipeline->Start();
+  r->last_frames.assign(s.config.cameras.size(), 0);
+  return r;
+}
+
+void Stop(std::unique_ptr<Running>& r) {
+  if (!r) return;
+  r->pipeline->RequestStop();
+  const auto result = r->pipeline->Wait();
+  if (result.sink_errors > 0)
+    spdlog::error("{} departure(s) could not be written: {}", result.sink_errors,
+                  result.first_sink_error);
+  r.reset();
+}
+
+std::string Summary(const ServiceSetup& s, const Running* r, const Tally& t, bool in_hours) {
+  if (!r) return fmt::format("outside operating hours; {} departures today", t.today);
+  std::string cams;
+  for (std::size_t i = 0; i < r->sources.size(); ++i)
+    cams += fmt::format("{}{} {}", cams.empty() ? "" : ", ", s.config.cameras[i].source.name,
+                        video::ToString(r->sources[i]->health().state));
+  return fmt::format("{}; {} departures today{}", cams, t.today, in_hours ? "" : " (closing)");
+}
+
+ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) {
+  ordered_json j;
+  j["time_utc"] = FormatUtc(NowUtc(), TimeBase::kUnixEpoch);
+  j["state"] = r ? "running" : (in_hours ? "starting" : "outside-hours");
+  j["config"] = s.config.file;
+  ordered_json cams = ordered_json::array();
+  if (r) {
+    const auto progress = r->pipeline->progress();
+    const auto now = Steady::now();
+    const double dt = std::chrono::duration<double>(now - r->last_sample).count();
+    const std::int64_t mono_now =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(now.time_since_epoch()).count();
+    for (std::size_t i = 0; i < r->sources.size(); ++i) {
+      const auto h = r->sources[i]->health();
+      const std::int64_t frames = progress.frames_read[i];
+      const double fps = dt > 0 ? static_cast<double>(frames - r->last_frames[i]) / dt : 0.0;
+      r->last_frames[i] = frames;
+      cams.push_back(
+          {{"name", s.config.cameras[i].source.name},
+           {"url", r->sources[i]->description()},
+           {"state", std::string(video::ToString(h.state))},
+           {"fps", fps},
+           {"last_frame_age_s", h.last_frame_mono_ns > 0
+                                    ? ordered_json(ToSeconds(mono_now - h.last_frame_mono_ns))
+                                    : ordered_json(nullptr)},
+           {"frames", h.frames},
+           {"reconnects", h.losses},
+           {"stalls", h.stalls},
+           {"frozen", h.frozen},
+           {"failed_connects", h.failed_opens},
+           {"refused", h.refused},
+           {"frames_dropped", progress.frames_dropped[i]},
+           {"stream_clock", h.stream_clock},
+           {"last_error",
+            h.last_error.empty() ? ordered_json(nullptr) : ordered_json(h.last_error)}});
+    }
+    r->last_sample = now;
+    const auto ms = [](double v) {
+      return std::isnan(v) ? ordered_json(nullptr) : ordered_json(v);
+    };
+    j["latency_ms"] = {{"p50", ms(progress.latency_p50_ms)},
+                       {"p99", ms(progress.latency_p99_ms)},
+                       {"samples", progress.latency_samples}};
+    j["stages_running"] = progress.stages_running;
+    j["stages_total"] = progress.stages_total;
+  }
+  j["cameras"] = cams;
+  {
+    const std::lock_guard lock(t.m);
+    const std::string today = LocalDay(NowUtc());
+    j["departures"] = {
+        {"today", t.day == today ? t.today : 0},
+        {"total", t.total},
+        {"last", t.last_folder.empty() ? ordered_json(nullptr) : ordered_json(t.last_folder)}};
+  }
+  // The folder outbox keeps every departure where it was written: nothing
+  // waits to be sent.
+  j["outbox"] = {{"kind", "folder"}, {"folder", s.config.data_dir + "/departures"}, {"backlog", 0}};
+  return j;
+}
+
+bool AllStreaming(const Running& r) {
+  for (const auto* src : r.sources)
+    if (src->health().state != video::LinkState::kStreaming) return false;
+  return true;
+}
+
+bool StagesAlive(const Running* r) {
+  if (!r) return true;  // outside hours: nothing to be stuck
+  const auto p = r->pipeline->progress();
+  return p.stages_running == p.stages_total;
+}
+
+}  // namespace
+
+int RunService(const std::string& config_path) {
+  ServiceSetup setup = LoadServiceSetup(config_path);
+  ApplyTimeZone(setup.config.hours);
+  files::EnsureWritableDirectory(setup.config.data_dir, "[service] data_dir");
+  files::EnsureWritableDirectory(files::ParentDirectory(setup.config.status_file),
+                                 "[service] status_file");
+
+  // The signals are taken by this loop only: blocked here before any
+  // thread starts, so every thread inherits the mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  for (const int s : {SIGTERM, SIGINT, SIGHUP}) sigaddset(&signals, s);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  std::unique_ptr<HealthEndpoint> http;  // its threads too
+  if (setup.config.http_port != 0)
+    http = std::make_unique<HealthEndpoint>(setup.config.http_address, setup.config.http_port);
+
+  std::uint64_t watchdog_usec = 0;
+  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+  Tally tally;
+  CountToday(tally, setup.config.data_dir + "/departures");
+  std::unique_ptr<Running> run;
+  bool ready = false;
+  std::string last_summary;
+  const auto t0 = Steady::now();
+  spdlog::info("deptrack {} service: {} cameras, departures to {}/departures", DEPTRACK_VERSION,
+               setup.config.cameras.size(), setup.config.data_dir);
+  for (;;) {
+    const bool in_hours = InOperatingHours(setup.config.hours, NowUtc());
+    if (in_hours && !run) {
+      spdlog::info("inside operating hours: starting the cameras");
+      run = Start(setup, tally);
+    } else if (!in_hours && run) {
+      spdlog::info("outside operating hours: stopping (the departure in progress is written)");
+      Stop(run);
+    }
+
+    // Health, and the systemd protocol.
+    const auto status = Status(setup, run.get(), tally, in_hours);
+    if (http) http->Publish(status);
+    try {
+      files::WriteFileAtomically(setup.config.status_file, status.dump(2) + "\n");
+    } catch (const InputError& e) {
+      spdlog::warn("status: {}", e.what());
+    }
+    const bool waited =
+        std::chrono::duration<double>(Steady::now() - t0).count() >= setup.config.ready_timeout_s;
+    if (!ready && (!run || AllStreaming(*run) || waited)) {
+      ready = true;
+      sd_notify(0, "READY=1");
+    }
+    // STATUS= when it says something new: systemd keeps only the last.
+    if (std::string summary = Summary(setup, run.get(), tally, in_hours); summary != last_summary) {
+      sd_notify(0, ("STATUS=" + summary).c_str());
+      last_summary = std::move(summary);
+    }
+    if (watchdog && StagesAlive(run.get())) sd_notify(0, "WATCHDOG=1");
+
+    // Sleep until the next round or a signal.
+    double wait_s = setup.config.status_interval_s;
+    if (watchdog) wait_s = std::min(wait_s, static_cast<double>(watchdog_usec) / 2e6);
+    timespec ts{};
+    ts.tv_sec = static_cast<time_t>(wait_s);
+    ts.tv_nsec = static_cast<long>((wait_s - static_cast<double>(ts.tv_sec)) * 1e9);
+    const int sig = sigtimedwait(&signals, nullptr, &ts);
+    if (sig == SIGTERM || sig == SIGINT) {
+      spdlog::info("{}: stopping; the departure in progress is written",
+                   sig == SIGTERM ? "SIGTERM" : "SIGINT");
+      sd_notify(0, "STOPPING=1");
+      Stop(run);
+      files::WriteFileAtomically(setup.config.status_file,
+                                 Status(setup, nullptr, tally, false).dump(2) + "\n");
+      return 0;
+    }
+    if (sig == SIGHUP) {
+      sd_notify(0, "RELOADING=1");
+      try {
+        ServiceSetup next = LoadServiceSetup(config_path);
+        if (next.config.http_address != setup.config.http_address ||
+            next.config.http_port != setup.config.http_port)
+          throw ConfigError(
+              fmt::format("{}: [service] http_address/http_port changed: that needs "
+                          "a restart",
+                          config_path));
+        if (next.config.hours.time_zone != setup.config.hours.time_zone)
+          throw ConfigError(
+              fmt::format("{}: [hours] time_zone changed from \"{}\" to \"{}\": "
+                          "that needs a restart",
+                          config_path, setup.config.hours.time_zone, next.config.hours.time_zone));
+        Stop(run);  // started again with the new configuration on the next round
+        setup = std::move(next);
+        spdlog::info("SIGHUP: configuration {} reloaded", config_path);
+      } catch (const std::exception& e) {
+        spdlog::error("SIGHUP: the new configuration is refused, the old one kept: {}", e.what());
+      }
+      sd_notify(0, "READY=1");
+    }
+  }
+}
+
+}  // namespace deptrack::service
