@@ -9,10 +9,7 @@
 // against the promise (detected within 5 s, delivering within 10 s).
 #include "deptrack/video/live_source.hpp"
 
-#include <arpa/inet.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -156,7 +153,7 @@ TEST(LiveSource, AServerKilledMidStreamIsReconnectedWhenItComesBack) {
   ASSERT_TRUE(f);
   const double recovery_s = Since(back);
   std::printf("delivering again %.2f s after the server came back\n", recovery_s);
-  EXPECT_LT(recovery_s, 10.0);  // the promise
+  EXPECT_LT(recovery_s, 10.0);                      // the promise
   EXPECT_EQ(f->index, source.health().frames - 1);  // the sequence counts on
   const auto h = source.health();
   EXPECT_EQ(h.connects, 2);
@@ -219,16 +216,9 @@ TEST(LiveSource, ACameraThatNeverComesUpIsRetriedAndAStopEndsTheWaitAtOnce) {
   // and never answers (a camera whose web server hangs): the open must
   // time out rather than wait for ever.
   const int closed_port = testing::FreeTcpPort();
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  a.sin_port = 0;
-  socklen_t len = sizeof a;
-  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
-  ASSERT_EQ(::listen(fd, 8), 0);
-  ASSERT_EQ(::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len), 0);
-  for (const int port : {closed_port, static_cast<int>(ntohs(a.sin_port))}) {
+  int hung_port = 0;
+  const int fd = testing::SilentListener(hung_port);
+  for (const int port : {closed_port, hung_port}) {
     LiveSource source(Options(port));
     auto reader = std::make_unique<Reader>(source);
     EXPECT_GE(WaitFor([&] { return source.health().failed_opens >= 2; }, 15), 0) << port;

@@ -407,17 +407,23 @@ struct Blocking final : video::FrameSource {
   std::string description() const override { return "blocking"; }
 };
 
-// A live camera blocks in Next() until the pipeline is stopped: RequestStop
-// interrupts it, the stages drain, and the departure in progress is handed
-// over whole (kStreamEnded).
-TEST(Pipeline, AStopInterruptsABlockedSourceAndHandsOverTheDepartureInProgress) {
+// Both cameras deliver `frames` frames of the departure, then block.
+std::vector<CameraStream> BlockingStreams(int frames) {
   auto streams = Streams(200);
   for (auto& s : streams) {
     auto b = std::make_unique<Blocking>();
     b->inner = std::move(s.source);
-    b->frames = 90;
+    b->frames = frames;
     s.source = std::move(b);
   }
+  return streams;
+}
+
+// A live camera blocks in Next() until the pipeline is stopped: RequestStop
+// interrupts it, the stages drain, and the departure in progress is handed
+// over whole (kStreamEnded).
+TEST(Pipeline, AStopInterruptsABlockedSourceAndHandsOverTheDepartureInProgress) {
+  auto streams = BlockingStreams(90);
   RecordingSink sink({0.0, 0.1});
   Pipeline p(std::move(streams), {}, &sink);
   p.Start();
@@ -439,13 +445,7 @@ TEST(Pipeline, AStopInterruptsABlockedSourceAndHandsOverTheDepartureInProgress) 
 // over, end_after_s after their silence began plus end_after_s of stream
 // time, without a stop and with the sources still blocked.
 TEST(Pipeline, LiveADepartureClosesWhenEveryCameraHasGoneQuiet) {
-  auto streams = Streams(200);
-  for (auto& s : streams) {
-    auto b = std::make_unique<Blocking>();
-    b->inner = std::move(s.source);
-    b->frames = 90;
-    s.source = std::move(b);
-  }
+  auto streams = BlockingStreams(90);
   PipelineOptions opts;
   opts.live = true;
   opts.max_merge_wait = std::chrono::milliseconds(100);

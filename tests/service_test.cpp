@@ -7,7 +7,6 @@
 // configuration on SIGHUP refused and the old one kept, the status file,
 // and the sd_notify protocol on a socket the test listens on.
 #include <gtest/gtest.h>
-#include <netinet/in.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -255,12 +254,8 @@ TEST(HealthEndpoint, ServesTheLastSnapshotOverHttpAndASilentClientBlocksNoOne) {
   // request behind them is still answered.
   std::vector<int> silent;
   for (int i = 0; i < 4; ++i) {
-    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_port = htons(static_cast<std::uint16_t>(http.port()));
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+    const int fd = testing::ConnectTcp(http.port());
+    ASSERT_GE(fd, 0);
     silent.push_back(fd);
   }
   auto status = client.Get("/status");

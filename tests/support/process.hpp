@@ -32,6 +32,13 @@ class ChildProcess {
 // A TCP port on 127.0.0.1 that nothing listened on a moment ago.
 int FreeTcpPort();
 
+// A socket on 127.0.0.1 that listens and never answers (a camera whose web
+// server hangs); its port in `port`. The caller closes it.
+int SilentListener(int& port);
+
+// A TCP connection to 127.0.0.1:port, or -1. The caller closes it.
+int ConnectTcp(int port);
+
 // Waits (polling, at most timeout_s) until something accepts TCP
 // connections on 127.0.0.1:port; false on timeout.
 bool WaitForTcpPort(int port, double timeout_s);
