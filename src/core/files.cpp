@@ -69,6 +69,23 @@ bool SyncDirectory(const std::string& dir) {
   return ok;
 }
 
+// The commit of an atomic write: the finished temporary (a file or a
+// folder) renamed onto its name, then the folder that holds it flushed.
+void RenameIntoPlace(const std::string& temp, const std::string& path, const char* what) {
+  if (::rename(temp.c_str(), path.c_str()) != 0) {
+    const std::string reason = Errno();
+    throw InputError(
+        fmt::format("{}: cannot move the finished {} into place ({})", path, what, reason));
+  }
+}
+
+void SyncParentOf(const std::string& path) {
+  if (!SyncDirectory(ParentDirectory(path))) {
+    const std::string reason = Errno();
+    throw InputError(fmt::format("{}: cannot sync its folder ({})", path, reason));
+  }
+}
+
 struct Identity {
   dev_t dev;
   ino_t ino;
@@ -181,17 +198,10 @@ void AtomicFile::CommitText(std::string_view text) {
     throw InputError(fmt::format("{}: cannot write (close: {})", path_, reason));
   }
   Step();
-  if (::rename(temp_path_.c_str(), path_.c_str()) != 0) {
-    const std::string reason = Errno();
-    throw InputError(
-        fmt::format("{}: cannot move the finished file into place ({})", path_, reason));
-  }
+  RenameIntoPlace(temp_path_, path_, "file");
   committed_ = true;
   Step();
-  if (!SyncDirectory(ParentDirectory(path_))) {
-    const std::string reason = Errno();
-    throw InputError(fmt::format("{}: cannot sync its folder ({})", path_, reason));
-  }
+  SyncParentOf(path_);
   Step();
 }
 
@@ -245,17 +255,10 @@ void AtomicDirectory::Commit() {
   std::error_code ec;
   if (fs::exists(path_, ec))
     throw InputError(fmt::format("{}: already exists; a finished folder is never replaced", path_));
-  if (::rename(temp_path_.c_str(), path_.c_str()) != 0) {
-    const std::string reason = Errno();
-    throw InputError(
-        fmt::format("{}: cannot move the finished folder into place ({})", path_, reason));
-  }
+  RenameIntoPlace(temp_path_, path_, "folder");
   committed_ = true;
   Step();
-  if (!SyncDirectory(ParentDirectory(path_))) {
-    const std::string reason = Errno();
-    throw InputError(fmt::format("{}: cannot sync its folder ({})", path_, reason));
-  }
+  SyncParentOf(path_);
   Step();
 }
 
