@@ -46,6 +46,11 @@ struct Tally {
     ++total;
     last_folder = folder;
   }
+  // Departures of the local day now (0 once the day has turned).
+  int Today() {
+    const std::lock_guard lock(m);
+    return day == LocalDay(NowUtc()) ? today : 0;
+  }
 };
 
 // The start of a departure folder's name ("20130726T115955.816Z-001"),
@@ -173,13 +178,13 @@ void Stop(std::unique_ptr<Running>& r) {
   r.reset();
 }
 
-std::string Summary(const ServiceSetup& s, const Running* r, const Tally& t, bool in_hours) {
-  if (!r) return fmt::format("outside operating hours; {} departures today", t.today);
+std::string Summary(const ServiceSetup& s, const Running* r, Tally& t, bool in_hours) {
+  if (!r) return fmt::format("outside operating hours; {} departures today", t.Today());
   std::string cams;
   for (std::size_t i = 0; i < r->sources.size(); ++i)
     cams += fmt::format("{}{} {}", cams.empty() ? "" : ", ", s.config.cameras[i].source.name,
                         video::ToString(r->sources[i]->health().state));
-  return fmt::format("{}; {} departures today{}", cams, t.today, in_hours ? "" : " (closing)");
+  return fmt::format("{}; {} departures today{}", cams, t.Today(), in_hours ? "" : " (closing)");
 }
 
 ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) {
@@ -229,11 +234,11 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) 
     j["stages_total"] = progress.stages_total;
   }
   j["cameras"] = cams;
+  const int today = t.Today();
   {
     const std::lock_guard lock(t.m);
-    const std::string today = LocalDay(NowUtc());
     j["departures"] = {
-        {"today", t.day == today ? t.today : 0},
+        {"today", today},
         {"total", t.total},
         {"last", t.last_folder.empty() ? ordered_json(nullptr) : ordered_json(t.last_folder)}};
   }
