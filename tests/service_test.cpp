@@ -441,6 +441,16 @@ TEST(Service, RecordsTheDepartureOnSigtermAndKeepsItsConfigurationOnABadSighup) 
   ASSERT_TRUE(WaitUntil([&] { return notify.Saw("READY=1"); }, 20)) << testing::ReadFile(log);
   EXPECT_TRUE(notify.Saw("STATUS=master streaming, remote streaming"));
   EXPECT_TRUE(WaitUntil([&] { return notify.Saw("WATCHDOG=1"); }, 5));
+  // The status file of the round that said READY=1 may have been written
+  // just before the second camera came up: the next one says so.
+  const auto streaming = [&] {
+    const auto j = Status(status);
+    if (!j.contains("cameras") || j["cameras"].size() != 2u) return false;
+    for (const auto& c : j["cameras"])
+      if (c["state"] != "streaming") return false;
+    return true;
+  };
+  EXPECT_TRUE(WaitUntil(streaming, 5)) << testing::ReadFile(status);
   const auto s = Status(status);
   ASSERT_EQ(s["cameras"].size(), 2u) << s.dump(2);
   EXPECT_EQ(s["state"], "running");
