@@ -21,7 +21,6 @@
 #include <fstream>
 #include <mutex>
 #include <nlohmann/json.hpp>
-#include <regex>
 #include <set>
 #include <thread>
 
@@ -53,6 +52,14 @@ std::pair<int, std::string> Shell(const std::string& cmd) {
 }
 
 std::string Binary() { return DEPTRACK_BINARY; }
+
+// `text` with every `from` replaced by `to`. (Not std::regex: GCC 12 warns
+// falsely inside it under the sanitizer build, -Wmaybe-uninitialized.)
+std::string ReplaceAll(std::string text, const std::string& from, const std::string& to) {
+  for (auto at = text.find(from); at != std::string::npos; at = text.find(from, at + to.size()))
+    text.replace(at, from.size(), to);
+  return text;
+}
 
 TEST(ServiceConfig, EveryShippedServiceConfigurationLoads) {
   int n = 0;
@@ -288,17 +295,16 @@ TEST(SystemdUnit, VerifiesAndIsHardenedToTwoOrBetter) {
   testing::TempDir dir;
   // The unit as shipped, with the executable where this build has it.
   std::string unit = testing::ReadFile(testing::RepoPath("systemd/deptrack.service"));
-  unit = std::regex_replace(unit, std::regex("/usr/local/bin/deptrack"), Binary());
+  unit = ReplaceAll(unit, "/usr/local/bin/deptrack", Binary());
   const std::string path = dir.Write("deptrack.service", unit);
   const auto [vrc, vout] = Shell("systemd-analyze verify " + path);
   EXPECT_EQ(vrc, 0) << vout;
   EXPECT_EQ(vout.find("deptrack.service:"), std::string::npos) << vout;  // no complaint about it
   const auto [src, sout] = Shell("systemd-analyze security --offline=yes " + path);
-  std::smatch m;
-  ASSERT_TRUE(
-      std::regex_search(sout, m, std::regex("exposure level for deptrack.service: ([0-9.]+)")))
-      << sout;
-  const double score = std::stod(m[1]);
+  const std::string prefix = "exposure level for deptrack.service: ";
+  const auto at = sout.find(prefix);
+  ASSERT_NE(at, std::string::npos) << sout;
+  const double score = std::stod(sout.substr(at + prefix.size()));
   std::printf("systemd-analyze security --offline=yes: %.1f\n", score);
   EXPECT_LE(score, 2.0) << sout;
   for (const char* key :
@@ -423,8 +429,8 @@ TEST(Service, RecordsTheDepartureOnSigtermAndKeepsItsConfigurationOnABadSighup) 
   const auto urls = CameraUrls();
   Installation inst(Clip().cals, urls);
   const int http_port = testing::FreeTcpPort();
-  inst.config = std::regex_replace(inst.config, std::regex("http_port = 0"),
-                                   "http_port = " + std::to_string(http_port));
+  inst.config =
+      ReplaceAll(inst.config, "http_port = 0", "http_port = " + std::to_string(http_port));
   inst.Write(inst.config);
   const std::string log = (inst.dir.path() / "service.log").string();
   NotifySocket notify((inst.dir.path() / "notify.sock").string());
