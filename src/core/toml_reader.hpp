@@ -137,6 +137,11 @@ class TomlOptionReader {
   [[noreturn]] void Fail(const toml::source_region& src, const std::string& message) const {
     throw ConfigError(fmt::format("{}: [{}]: {}", Where(file_, src), name_, message));
   }
+  // At the key's line when the file sets it, else at the table's.
+  [[noreturn]] void FailAt(std::string_view key, const std::string& message) const {
+    const toml::node* n = table_.get(key);
+    Fail(n != nullptr ? n->source() : table_.source(), message);
+  }
   const toml::source_region& source() const { return table_.source(); }
 
  private:

@@ -36,9 +36,8 @@ int ParseClock(const TomlOptionReader& r, std::string_view key, const std::strin
   std::istringstream in(text);
   in >> h >> colon >> m;
   if (!in || colon != ':' || !in.eof() || h < 0 || h > 24 || m < 0 || m > 59 || (h == 24 && m))
-    r.Fail(r.table().get(key) ? r.table().get(key)->source() : r.source(),
-           fmt::format("key '{}' = \"{}\" is not a time of day \"HH:MM\" (00:00 to 24:00)", key,
-                       text));
+    r.FailAt(key, fmt::format("key '{}' = \"{}\" is not a time of day \"HH:MM\" (00:00 to 24:00)",
+                              key, text));
   return h * 60 + m;
 }
 
@@ -96,15 +95,13 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
     if (c.site.empty()) r.Fail(r.source(), "key 'site' (the site file) is required");
     if (c.data_dir.empty()) r.Fail(r.source(), "key 'data_dir' (where departures go) is required");
     if (!(c.status_interval_s >= 0.1 && c.status_interval_s <= 60))
-      r.Fail(t->get("status_interval_s")->source(),
-             "key 'status_interval_s' must be in [0.1, 60] s");
+      r.FailAt("status_interval_s", "key 'status_interval_s' must be in [0.1, 60] s");
     if (!(c.ready_timeout_s >= 0 && c.ready_timeout_s <= 3600))
-      r.Fail(t->get("ready_timeout_s")->source(), "key 'ready_timeout_s' must be in [0, 3600] s");
+      r.FailAt("ready_timeout_s", "key 'ready_timeout_s' must be in [0, 3600] s");
     if (c.http_port < 0 || c.http_port > 65535)
-      r.Fail(t->get("http_port")->source(),
-             "key 'http_port' must be in [0, 65535] (0: no endpoint)");
+      r.FailAt("http_port", "key 'http_port' must be in [0, 65535] (0: no endpoint)");
     if (c.http_port != 0 && c.http_address.empty())
-      r.Fail(t->get("http_address")->source(), "key 'http_address' must name an address");
+      r.FailAt("http_address", "key 'http_address' must name an address");
     c.site = Resolve(path, c.site);
     c.data_dir = Resolve(path, c.data_dir);
     c.status_file = c.status_file.empty() ? (fs::path(c.data_dir) / "status.json").string()
@@ -129,10 +126,10 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
     if (!c.hours.time_zone.empty()) {
       const fs::path zone = fs::path("/usr/share/zoneinfo") / c.hours.time_zone;
       if (c.hours.time_zone.find("..") != std::string::npos || !fs::is_regular_file(zone))
-        r.Fail(t->get("time_zone")->source(),
-               fmt::format("key 'time_zone' = \"{}\" is not a zone of the tz database "
-                           "(/usr/share/zoneinfo; e.g. \"America/Chicago\")",
-                           c.hours.time_zone));
+        r.FailAt("time_zone",
+                 fmt::format("key 'time_zone' = \"{}\" is not a zone of the tz database "
+                             "(/usr/share/zoneinfo; e.g. \"America/Chicago\")",
+                             c.hours.time_zone));
     }
     effective.insert("hours", std::move(echo));
   }
@@ -155,16 +152,15 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
     r.Number("pixel_sigma_px", p.pixel_sigma_px);
     r.RejectUnknown();
     if (queue < 1 || queue > 1024)
-      r.Fail(t->get("frame_queue_capacity")->source(),
-             "key 'frame_queue_capacity' must be in [1, 1024]");
+      r.FailAt("frame_queue_capacity", "key 'frame_queue_capacity' must be in [1, 1024]");
     if (wait_ms < 1 || wait_ms > 10000)
-      r.Fail(t->get("max_merge_wait_ms")->source(),
-             "key 'max_merge_wait_ms' must be in [1, 10000] (live cameras must not be waited for "
-             "without end)");
+      r.FailAt("max_merge_wait_ms",
+               "key 'max_merge_wait_ms' must be in [1, 10000] (live cameras must not be waited for "
+               "without end)");
     p.frame_queue_capacity = static_cast<std::size_t>(queue);
     p.max_merge_wait = std::chrono::milliseconds(wait_ms);
     if (!(p.pixel_sigma_px > 0 && p.pixel_sigma_px <= 100))
-      r.Fail(t->get("pixel_sigma_px")->source(), "key 'pixel_sigma_px' must be in (0, 100]");
+      r.FailAt("pixel_sigma_px", "key 'pixel_sigma_px' must be in (0, 100]");
     effective.insert("pipeline", std::move(echo));
   }
   {  // [departure]
@@ -213,7 +209,7 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
       r.RejectUnknown();
       if (s.name.empty()) r.Fail(t.source(), "key 'name' is required");
       if (!names.insert(s.name).second)
-        r.Fail(t.get("name")->source(), fmt::format("camera '{}' is configured twice", s.name));
+        r.FailAt("name", fmt::format("camera '{}' is configured twice", s.name));
       if (s.url.empty())
         r.Fail(t.source(), fmt::format("camera '{}': key 'url' is required", s.name));
       if (cc.calibration.empty())

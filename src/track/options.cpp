@@ -225,11 +225,7 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
   r.Bool("illumination_compensation", o.illumination_compensation);
   r.Number("max_changed_fraction", o.max_changed_fraction);
   r.RejectUnknown();
-  if (const auto problem = Check(o)) {
-    // At the key's line when the file sets it, else at the table's.
-    const toml::node* n = table.get(problem->key);
-    r.Fail(n != nullptr ? n->source() : r.source(), problem->message);
-  }
+  if (const auto problem = Check(o)) r.FailAt(problem->key, problem->message);
   return o;
 }
 

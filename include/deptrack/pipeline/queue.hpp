@@ -77,12 +77,7 @@ class BoundedQueue {
   std::optional<T> Pop() {
     if (ended_) return std::nullopt;
     std::optional<T> item;
-    if (policy_ == OverflowPolicy::kDropOldest) {
-      while (buffer_.size_approx() > capacity_ && buffer_.try_dequeue(item)) {
-        if (!item) return End();
-        dropped_.fetch_add(1, std::memory_order_relaxed);
-      }
-    }
+    if (SkipOverflow(item)) return End();
     buffer_.wait_dequeue(item);
     if (!item) return End();
     popped_.fetch_add(1, std::memory_order_relaxed);
@@ -95,12 +90,7 @@ class BoundedQueue {
     timed_out = false;
     if (ended_) return std::nullopt;
     std::optional<T> item;
-    if (policy_ == OverflowPolicy::kDropOldest) {
-      while (buffer_.size_approx() > capacity_ && buffer_.try_dequeue(item)) {
-        if (!item) return End();
-        dropped_.fetch_add(1, std::memory_order_relaxed);
-      }
-    }
+    if (SkipOverflow(item)) return End();
     if (!buffer_.wait_dequeue_timed(item, timeout)) {
       timed_out = true;
       return std::nullopt;
@@ -121,6 +111,16 @@ class BoundedQueue {
   static std::size_t CheckCapacity(std::size_t c) {
     if (c == 0) throw std::invalid_argument("queue capacity must be at least 1");
     return c;
+  }
+  // drop-oldest: skips what is beyond the capacity, counting each drop;
+  // true when the end of the stream was among them.
+  bool SkipOverflow(std::optional<T>& item) {
+    if (policy_ != OverflowPolicy::kDropOldest) return false;
+    while (buffer_.size_approx() > capacity_ && buffer_.try_dequeue(item)) {
+      if (!item) return true;
+      dropped_.fetch_add(1, std::memory_order_relaxed);
+    }
+    return false;
   }
   std::optional<T> End() {
     ended_ = true;
