@@ -454,7 +454,7 @@ TEST(Tracker, FullFrameSearchFindsTheAircraftOutsideTheStartRegion) {
 TEST(Tracker, RejectsFramesOfTheWrongSizeTypeOrOrder) {
   const Scene scene({640, 480});
   Tracker tracker(scene.image(), TrackerOptions{});
-  video::Frame small{0, kT0, 0, cv::Mat(240, 320, CV_8UC1, cv::Scalar(100))};
+  video::Frame small{0, kT0, 0, cv::Mat(240, 320, CV_8UC1, cv::Scalar(100)), {}};
   try {
     tracker.Process(small);
     FAIL() << "no InputError";
@@ -462,9 +462,9 @@ TEST(Tracker, RejectsFramesOfTheWrongSizeTypeOrOrder) {
     EXPECT_NE(std::string(e.what()).find("320x240"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("640x480"), std::string::npos) << e.what();
   }
-  video::Frame colour{0, kT0, 0, cv::Mat(480, 640, CV_8UC3, cv::Scalar(1, 2, 3))};
+  video::Frame colour{0, kT0, 0, cv::Mat(480, 640, CV_8UC3, cv::Scalar(1, 2, 3)), {}};
   EXPECT_THROW(tracker.Process(colour), InputError);
-  EXPECT_THROW(tracker.Process(video::Frame{0, kT0, 0, cv::Mat()}), InputError);
+  EXPECT_THROW(tracker.Process(video::Frame{0, kT0, 0, cv::Mat(), {}}), InputError);
   EXPECT_FALSE(tracker.Process(scene.Render(5, {})).has_value());
   EXPECT_THROW(tracker.Process(scene.Render(5, {})), InputError);  // index repeated
   video::Frame backwards = scene.Render(6, {});

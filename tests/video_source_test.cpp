@@ -140,6 +140,37 @@ TEST(VideoSource, VideoRangeH264PlanesMatchADecodeToBgr) {
   ExpectPlanesAgree(path, Plane::kGray, 2.0, 0.08);
 }
 
+// A side camera's source keeps the whole picture as well: the BGR image is
+// what an independent decode gives (to libswscale's rounding), and its green
+// channel agrees with the plane delivered alongside it.
+TEST(VideoSource, KeepColorDeliversTheBgrPictureWithItsPlane) {
+  testing::TempDir dir;
+  const std::string path = WriteMjpeg(dir);
+  VideoFileOptions o;
+  o.keep_color = true;
+  auto src = OpenVideoFile(path, o);
+  cv::VideoCapture cap(path, cv::CAP_FFMPEG);
+  int n = 0;
+  while (auto f = src->Next()) {
+    cv::Mat ref;
+    ASSERT_TRUE(cap.read(ref));
+    ASSERT_EQ(f->color.type(), CV_8UC3);
+    ASSERT_EQ(f->color.size(), ref.size());
+    cv::Mat diff;
+    cv::absdiff(f->color, ref, diff);
+    EXPECT_LE(cv::mean(diff)[0], 2.0) << "frame " << n;
+    cv::Mat green;
+    cv::extractChannel(f->color, green, 1);
+    cv::absdiff(green, f->plane, diff);
+    EXPECT_LE(cv::mean(diff)[0], 2.0) << "frame " << n;
+    ++n;
+  }
+  EXPECT_EQ(n, kFrames);
+  // Without it, no colour (the trackers' sources do not pay for it).
+  auto plain = OpenVideoFile(path, {});
+  EXPECT_TRUE(plain->Next()->color.empty());
+}
+
 TEST(VideoSource, EveryFrameKeepsItsOwnPixelsWhateverTheThreads) {
   testing::TempDir dir;
   const std::string path = WriteMjpeg(dir);

@@ -331,6 +331,8 @@ void AvDecoder::Open(const std::string& url, const AvDecoderOptions& options) {
 void AvDecoder::Release() {
   if (sws_) sws_freeContext(sws_);
   sws_ = nullptr;
+  if (color_sws_) sws_freeContext(color_sws_);
+  color_sws_ = nullptr;
   av_frame_free(&frame_);
   av_frame_free(&converted_);
   av_packet_free(&packet_);
@@ -384,7 +386,23 @@ bool AvDecoder::Decode(std::int64_t next_) {
   }
 }
 
-void AvDecoder::TakePlane(cv::Mat& out, std::int64_t next_) {
+void AvDecoder::TakeColor(cv::Mat& out, std::int64_t next_) {
+  color_sws_ = sws_getCachedContext(
+      color_sws_, frame_->width, frame_->height, static_cast<AVPixelFormat>(frame_->format),
+      frame_->width, frame_->height, AV_PIX_FMT_BGR24, SWS_BILINEAR, nullptr, nullptr, nullptr);
+  if (!color_sws_) {
+    const auto* desc = av_pix_fmt_desc_get(static_cast<AVPixelFormat>(frame_->format));
+    throw InputError(fmt::format("{}: frame {}: pixel format {} cannot be converted to colour",
+                                 name_, next_, desc ? desc->name : "?"));
+  }
+  out.create(frame_->height, frame_->width, CV_8UC3);
+  std::uint8_t* dst[4] = {out.data, nullptr, nullptr, nullptr};
+  int dst_stride[4] = {static_cast<int>(out.step[0]), 0, 0, 0};
+  sws_scale(color_sws_, frame_->data, frame_->linesize, 0, frame_->height, dst, dst_stride);
+}
+
+void AvDecoder::TakePlane(cv::Mat& out, std::int64_t next_, cv::Mat* color) {
+  if (color) TakeColor(*color, next_);
   const auto* desc = av_pix_fmt_desc_get(static_cast<AVPixelFormat>(frame_->format));
   out = PooledPlane(frame_->height, frame_->width);
   if (IsPlanarYuv8(desc)) {

@@ -52,8 +52,10 @@ class AvDecoder {
   // (the caller's count, for messages); so does an interrupted read.
   bool Decode(std::int64_t frame);
   // The current picture's plane in a buffer of its own (pooled), then the
-  // picture is released. `frame` as for Decode.
-  void TakePlane(cv::Mat& out, std::int64_t frame);
+  // picture is released. `frame` as for Decode. With `color`, the whole
+  // picture as 8-bit BGR too (a buffer of its own, not pooled: it may be
+  // kept for long), converted by libswscale.
+  void TakePlane(cv::Mat& out, std::int64_t frame, cv::Mat* color = nullptr);
   int width() const;
   int height() const;
   // The current picture's capture time on the stream's own clock, when the
@@ -68,6 +70,7 @@ class AvDecoder {
   [[noreturn]] void Fail(const std::string& what, int code) const;
   void Open(const std::string& url, const AvDecoderOptions& options);
   void Release();
+  void TakeColor(cv::Mat& out, std::int64_t frame);
   cv::Mat PooledPlane(int rows, int cols);
   static int OnInterrupt(void* self);
 
@@ -81,6 +84,7 @@ class AvDecoder {
   AVFrame* frame_ = nullptr;
   AVFrame* converted_ = nullptr;
   SwsContext* sws_ = nullptr;
+  SwsContext* color_sws_ = nullptr;  // to BGR24, for TakePlane's colour copy
   std::unique_ptr<YuvPlaneConverter> yuv_;
   int stream_ = -1;
   bool flushing_ = false;

@@ -71,7 +71,8 @@ namespace {
 
 class VideoFileSource final : public FrameSource {
  public:
-  VideoFileSource(const std::string& path, const VideoFileOptions& options) : path_(path) {
+  VideoFileSource(const std::string& path, const VideoFileOptions& options)
+      : path_(path), keep_color_(options.keep_color) {
     namespace fs = std::filesystem;
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) throw InputError(path + ": video file not found");
@@ -125,7 +126,7 @@ class VideoFileSource final : public FrameSource {
     f.index = stamps_[static_cast<size_t>(next_)].frame;
     f.utc = stamps_[static_cast<size_t>(next_)].utc;
     // A buffer of its own each frame: the tracker keeps earlier frames' planes.
-    decoder_->TakePlane(f.plane, next_);
+    decoder_->TakePlane(f.plane, next_, keep_color_ ? &f.color : nullptr);
     ++next_;
     return f;
   }
@@ -137,6 +138,7 @@ class VideoFileSource final : public FrameSource {
 
  private:
   std::string path_;
+  bool keep_color_ = false;
   std::unique_ptr<detail::AvDecoder> decoder_;
   bool have_frame_ = false;  // the decoder holds a picture not yet returned
   std::vector<FrameStamp> stamps_;

@@ -208,7 +208,7 @@ std::optional<Frame> LiveSource::Next() {
     Frame f;
     f.utc = stream_utc ? *stream_utc : NowUtc();
     f.mono_ns = SteadyNs();
-    decoder_->TakePlane(f.plane, seq_);
+    decoder_->TakePlane(f.plane, seq_, options_.keep_color ? &f.color : nullptr);
     const auto now = SteadyClock::now();
     const bool same = SamePicture(f.plane, last_plane_);
     const bool stuck = seq_ > 0 && f.utc <= last_utc_;

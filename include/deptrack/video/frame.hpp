@@ -17,6 +17,10 @@ struct Frame {
   TimeNs utc = 0;            // UTC stamp of the exposure (camera clock)
   std::int64_t mono_ns = 0;  // steady-clock time the frame was received, ns
   cv::Mat plane;             // CV_8UC1, the image plane the tracker uses
+  // The whole picture as 8-bit BGR, only from a source asked to keep it
+  // (a side camera's, whose frames are saved for identifying the aircraft);
+  // else empty.
+  cv::Mat color;
 };
 
 // Which plane of a colour (BGR) image the tracker uses. kGray is the

@@ -51,6 +51,7 @@ struct LiveSourceOptions {
   double backoff_initial_s = 0.5;
   double backoff_max_s = 4.0;
   std::string rtsp_transport = "tcp";  // "tcp" or "udp"
+  bool keep_color = false;             // also deliver the BGR picture (Frame::color)
   std::string Validate() const;        // empty when valid, else names the field
 };
 

@@ -48,6 +48,8 @@ struct VideoFileOptions {
   std::string stamps_path;  // empty: the video's sidecar, <video>.stamps.csv
   // libavcodec decoding threads per file; 0 chooses (DecoderThreads).
   int decoder_threads = 0;
+  // Also deliver each frame's whole picture as BGR (Frame::color).
+  bool keep_color = false;
 };
 
 // The decoder threads a file source uses for `requested` (0: one on a
