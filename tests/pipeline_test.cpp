@@ -10,9 +10,11 @@
 #include <atomic>
 #include <condition_variable>
 #include <functional>
+#include <limits>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#include <utility>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/plan/plan.hpp"
@@ -126,11 +128,17 @@ class RecordingSink final : public Sink {
     ++observations;
   }
   void OnState(const fusion::FusedState&) override { ++states; }
+  void OnDepartureStart(int number, TimeNs t) override {
+    starts.emplace_back(number, t);
+    states_at_start.push_back(states);
+  }
   void OnDeparture(const DepartureSession& d) override {
     departures.push_back(d);
     latest_at_departure.push_back(last_);
   }
   int observations = 0, states = 0, out_of_order = 0;
+  std::vector<std::pair<int, TimeNs>> starts;  // OnDepartureStart's
+  std::vector<int> states_at_start;            // states seen before each start
   std::vector<DepartureSession> departures;
   std::vector<TimeNs> latest_at_departure;  // latest observation seen before each
 
@@ -310,6 +318,14 @@ TEST(Pipeline, TwoDeparturesAreTwoSessionsEachFromAFreshFilter) {
   EXPECT_GE(b.first_state_t, w.t_begin + second);
   // Handed over before anything of the second aircraft reached the writer.
   EXPECT_LT(sink.latest_at_departure[0], w.t_begin + second);
+  // Each was announced at its start, before any of its states: the side
+  // camera's trigger.
+  ASSERT_EQ(sink.starts.size(), 2u);
+  EXPECT_EQ(sink.starts[0], std::pair(1, a.first_state_t));
+  EXPECT_EQ(sink.starts[1].first, 2);
+  EXPECT_EQ(sink.starts[1].second, b.first_state_t);
+  EXPECT_EQ(sink.states_at_start[0], 0);
+  EXPECT_GT(sink.states_at_start[1], 0);
   std::size_t states = 0;
   for (const auto* d : {&a, &b}) {
     const TimeNs shift = d == &b ? second : 0;

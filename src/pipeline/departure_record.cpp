@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
@@ -49,7 +50,8 @@ ordered_json ToJson(const fusion::AssociationStats& a) {
 
 std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o, TimeBase base,
                      const triangulate::JobResult& raw, const std::string& dir,
-                     const std::vector<std::string>& names, bool has_configuration) {
+                     const std::vector<std::string>& names, bool has_configuration,
+                     const ordered_json& side) {
   ordered_json j;
   j["format"] = "deptrack-departure/1";
   j["number"] = d.number;
@@ -94,6 +96,7 @@ std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o,
       d.smoother_error.empty() ? ordered_json(nullptr) : ordered_json(d.smoother_error);
   j["raw_points"] = {{"rows", raw.summary.rows}, {"points", raw.summary.points}};
   j["camera_health"] = o.camera_health ? o.camera_health(d) : ordered_json(nullptr);
+  j["side_camera"] = side;
   j["configuration"] = has_configuration ? ordered_json("configuration.toml") : nullptr;
   ordered_json files = ordered_json::array();
   for (const auto& n : names) {
@@ -174,7 +177,32 @@ std::string DepartureFolderName(const DepartureSession& d, TimeBase base) {
   return fmt::format("{}-{:03d}", compact, d.number);
 }
 
-std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecordOptions& o) {
+namespace {
+
+// The burst's frames as side_NN.jpg; returns departure.json's side_camera.
+ordered_json WriteSideBurst(const SideBurst& b, const files::AtomicDirectory& dir, TimeBase base,
+                            const std::string& error, std::vector<std::string>& names) {
+  ordered_json frames = ordered_json::array();
+  const int width = b.wanted >= 100 ? 3 : 2;
+  for (std::size_t i = 0; i < b.frames.size(); ++i) {
+    const auto& f = b.frames[i];
+    const std::string name = fmt::format("side_{:0{}d}.jpg", i, width);
+    files::WriteFileAtomically(dir.File(name), std::string(f.jpeg.begin(), f.jpeg.end()));
+    names.push_back(name);
+    frames.push_back({{"file", name}, {"index", f.index}, {"utc", FormatUtc(f.t, base)}});
+  }
+  return {{"name", b.camera},
+          {"trigger_utc", FormatUtc(b.trigger_t, base)},
+          {"wanted", b.wanted},
+          {"complete", static_cast<int>(b.frames.size()) >= b.wanted},
+          {"error", error.empty() ? ordered_json(nullptr) : ordered_json(error)},
+          {"frames", frames}};
+}
+
+}  // namespace
+
+std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecordOptions& o,
+                                 const SideBurst* side) {
   if (o.site == nullptr) throw ConfigError("departure record: no site");
   if (o.calibrations.size() != d.tracks.size())
     throw ConfigError(fmt::format("departure record: {} calibrations for {} cameras",
@@ -200,8 +228,16 @@ std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecor
     files::WriteFileAtomically(dir.File("configuration.toml"), o.configuration);
     names.emplace_back("configuration.toml");
   }
-  files::WriteFileAtomically(dir.File("departure.json"),
-                             Metadata(d, o, base, raw, dir.temp_path(), names, has_configuration));
+  ordered_json side_json = nullptr;
+  if (o.side_camera || side) {
+    const SideBurst none{o.side_camera ? o.side_camera->name() : "side", 0, 0, {}};
+    side_json = WriteSideBurst(side ? *side : none, dir, base,
+                               o.side_camera ? o.side_camera->error() : "", names);
+    if (!side) side_json["trigger_utc"] = nullptr;
+  }
+  files::WriteFileAtomically(
+      dir.File("departure.json"),
+      Metadata(d, o, base, raw, dir.temp_path(), names, has_configuration, side_json));
   dir.Commit();
   return path;
 }
@@ -217,8 +253,17 @@ DepartureRecorder::DepartureRecorder(DepartureRecordOptions options, Handoff han
                  unfinished_removed_);
 }
 
+void DepartureRecorder::OnDepartureStart(int, TimeNs t) {
+  if (options_.side_camera) options_.side_camera->Trigger(t);
+}
+
 void DepartureRecorder::OnDeparture(const DepartureSession& d) {
-  const std::string folder = WriteDepartureFolder(d, options_);
+  std::optional<SideBurst> side;
+  if (options_.side_camera) {
+    options_.side_camera->WaitComplete(options_.side_wait);
+    side = options_.side_camera->Take();
+  }
+  const std::string folder = WriteDepartureFolder(d, options_, side ? &*side : nullptr);
   folders_.push_back(folder);
   spdlog::info("departure {} ({}, {} states): {}", d.number, ToString(d.end), d.smoothed.size(),
                folder);

@@ -72,8 +72,12 @@ struct ObservationItem {
   int camera = 0;
   io::Observation2d obs;
 };
-using OutputItem =
-    std::variant<ObservationItem, fusion::FusedState, std::shared_ptr<const DepartureSession>>;
+struct DepartureStartItem {
+  int number = 0;
+  TimeNs t = 0;
+};
+using OutputItem = std::variant<ObservationItem, fusion::FusedState, DepartureStartItem,
+                                std::shared_ptr<const DepartureSession>>;
 
 // A tracker stage's watermark: no detection, only the stamp the camera's
 // stream has reached.
@@ -351,6 +355,7 @@ struct Pipeline::Impl {
       c->recent.clear();
       d.tracks.push_back(std::move(tr));
     }
+    output->Push(DepartureStartItem{d.number, t});
     open = std::move(d);
   }
 
@@ -519,6 +524,8 @@ struct Pipeline::Impl {
         CallSink([&] { sink->OnObservation(o->camera, o->obs); });
       } else if (auto* st = std::get_if<fusion::FusedState>(&*item)) {
         CallSink([&] { sink->OnState(*st); });
+      } else if (auto* start = std::get_if<DepartureStartItem>(&*item)) {
+        CallSink([&] { sink->OnDepartureStart(start->number, start->t); });
       } else {
         const auto& d = *std::get<std::shared_ptr<const DepartureSession>>(*item);
         if (options.keep_run_history) {

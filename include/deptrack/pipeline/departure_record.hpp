@@ -15,9 +15,13 @@
 //   observations, detections, coasting, fused}], fusion {...FilterStats},
 //   association {...AssociationStats}, states {filtered, smoothed},
 //   smoother_error, raw_points {rows, points}, camera_health (what the
-//   options' camera_health gave, or null), configuration (file name or
-//   null), files [{name, bytes, sha256}] (every other file of the folder).
+//   options' camera_health gave, or null), side_camera (null without one,
+//   else {name, trigger_utc, wanted, complete, error, frames [{file, index,
+//   utc}]}: the side camera's burst, side_NN.jpg), configuration (file name
+//   or null), files [{name, bytes, sha256}] (every other file of the
+//   folder).
 
+#include <chrono>
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -26,6 +30,7 @@
 
 #include "deptrack/camera/calibration_file.hpp"
 #include "deptrack/pipeline/pipeline.hpp"
+#include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/triangulate/job.hpp"
 
@@ -67,17 +72,25 @@ struct DepartureRecordOptions {
   // The cameras' health over the departure (the live service's link
   // counters), called on the writer thread as each departure is written.
   std::function<nlohmann::ordered_json(const DepartureSession&)> camera_health;
+  // The side camera (not owned), triggered at each departure's start; its
+  // burst is saved with the departure. Null: none.
+  SideCamera* side_camera = nullptr;
+  // How long the writer waits for a burst still filling (a departure that
+  // ended within a second of its start, or a stop) before saving what came.
+  std::chrono::milliseconds side_wait{2000};
 };
 
 // "20130726T112913.200Z-001" for departure 1 whose first state is at
 // 2013-07-26T11:29:13.2Z ("T112913.200-001" on a time-of-day base).
 std::string DepartureFolderName(const DepartureSession& d, TimeBase base);
 
-// Writes one departure under options.root; returns its folder. A name
-// already taken gets "-2", "-3", ... appended. Throws InputError (the
-// partial folder is removed) when it cannot be written, ConfigError when
-// the options lack the site or a camera's calibration.
-std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecordOptions& options);
+// Writes one departure under options.root, with the side camera's burst
+// when one is given; returns its folder. A name already taken gets "-2",
+// "-3", ... appended. Throws InputError (the partial folder is removed) when
+// it cannot be written, ConfigError when the options lack the site or a
+// camera's calibration.
+std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecordOptions& options,
+                                 const SideBurst* side = nullptr);
 
 // The writer stage's sink that records every departure as a folder and
 // hands each finished folder on (to the outbox; nothing by default).
@@ -90,6 +103,7 @@ class DepartureRecorder final : public Sink {
   explicit DepartureRecorder(DepartureRecordOptions options, Handoff handoff = {});
   void OnObservation(int, const io::Observation2d&) override {}
   void OnState(const fusion::FusedState&) override {}
+  void OnDepartureStart(int number, TimeNs t) override;
   void OnDeparture(const DepartureSession& d) override;
   const std::vector<std::string>& folders() const { return folders_; }
   int unfinished_removed() const { return unfinished_removed_; }

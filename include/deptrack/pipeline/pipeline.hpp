@@ -131,6 +131,11 @@ class Sink {
   virtual ~Sink() = default;
   virtual void OnObservation(int camera, const io::Observation2d& obs) = 0;
   virtual void OnState(const fusion::FusedState& state) = 0;
+  // The fusion opened departure `number` with its first 3-D state at t (GPS
+  // time): before that state. A departure opened may be dropped (all its
+  // states were of an aircraft's part), and the next one opens with the same
+  // number; it is OnDeparture that says one was recorded.
+  virtual void OnDepartureStart(int /*number*/, TimeNs /*t*/) {}
   virtual void OnDeparture(const DepartureSession& departure) = 0;
 };
 
