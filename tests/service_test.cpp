@@ -21,6 +21,7 @@
 #include <fstream>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <set>
 #include <thread>
 
@@ -154,6 +155,16 @@ TEST(ServiceConfig, EveryBadConfigurationIsNamedAndExits78) {
       {replace("stall_after_s = 2.0", "stall_after_s = -1"), "stall_after_s"},
       {good.substr(0, good.find("[[camera]]\nname = \"remote\"")), "needs two"},
       {good + "\nnot toml at all ==\n", "syntax"},
+      {good + "\n[side_camera]\nurl = \"http://127.0.0.1:3/c\"\nheight = 480\n", "'width'"},
+      {good + "\n[side_camera]\nurl = \"http://127.0.0.1:3/c\"\nwidth = 640\nheight = "
+              "480\nframes = 5\nframes_before = 6\n",
+       "'frames_before'"},
+      {good + "\n[side_camera]\nname = \"master\"\nurl = \"http://127.0.0.1:3/c\"\nwidth = "
+              "640\nheight = 480\n",
+       "name of a [[camera]]"},
+      {good + "\n[side_camera]\nurl = \"http://127.0.0.1:3/c\"\nwidth = 640\nheight = "
+              "480\nframe = 30\n",
+       "unknown key 'frame'"},
   };
   for (const auto& [text, want] : cases) {
     inst.Write(text);
@@ -374,24 +385,25 @@ nlohmann::json Status(const std::string& path) {
   }
 }
 
-// Two real cameras: ffmpeg serving the rendered departure's MJPEG frames
-// as Axis cameras do, at their own pace (-re), once.
+// Real cameras: ffmpeg serving the rendered departure's MJPEG frames as
+// Axis cameras do, at their own pace (-re), once; a third (the side
+// camera) serves the remote camera's video.
 std::vector<std::unique_ptr<testing::ChildProcess>> StartCameras(
     const Installation& inst, const std::vector<std::string>& urls) {
   std::vector<std::unique_ptr<testing::ChildProcess>> cameras;
   for (std::size_t i = 0; i < urls.size(); ++i)
     cameras.push_back(std::make_unique<testing::ChildProcess>(
-        std::vector<std::string>{"ffmpeg", "-hide_banner", "-loglevel", "error", "-re", "-i",
-                                 Clip().videos[i], "-c:v", "copy", "-f", "mpjpeg", "-content_type",
-                                 "multipart/x-mixed-replace;boundary=ffmpeg", "-listen", "1",
-                                 urls[i]},
+        std::vector<std::string>{
+            "ffmpeg", "-hide_banner", "-loglevel", "error", "-re", "-i",
+            Clip().videos[std::min<std::size_t>(i, 1)], "-c:v", "copy", "-f", "mpjpeg",
+            "-content_type", "multipart/x-mixed-replace;boundary=ffmpeg", "-listen", "1", urls[i]},
         (inst.dir.path() / ("camera" + std::to_string(i) + ".log")).string()));
   return cameras;
 }
 
-std::vector<std::string> CameraUrls() {
+std::vector<std::string> CameraUrls(int n = 2) {
   std::vector<std::string> urls;
-  for (int i = 0; i < 2; ++i)
+  for (int i = 0; i < n; ++i)
     urls.push_back("http://127.0.0.1:" + std::to_string(testing::FreeTcpPort()) + "/video.cgi");
   return urls;
 }
@@ -519,8 +531,13 @@ TEST(Service, RecordsTheDepartureOnSigtermAndKeepsItsConfigurationOnABadSighup) 
 // go quiet: the service closes it on its own), is on disk complete, and
 // stays so through a SIGKILL; the restarted service counts it as today's.
 TEST(Service, ADepartureThatEndedSurvivesASigkillAndTheRestartCountsIt) {
-  const auto urls = CameraUrls();
+  const auto urls = CameraUrls(3);
   Installation inst(Clip().cals, urls);
+  // With a side camera: its burst of colour frames is part of the departure.
+  const auto& image = Clip().cals[1].image;
+  inst.Write(inst.config + "\n[side_camera]\nurl = \"" + urls[2] +
+             "\"\nwidth = " + std::to_string(image.width) +
+             "\nheight = " + std::to_string(image.height) + "\nstall_after_s = 2.0\nevery = 2\n");
   const std::string log = (inst.dir.path() / "service.log").string();
   const std::string status = (inst.dir.path() / "data" / "status.json").string();
   const fs::path root = inst.dir.path() / "data" / "departures";
@@ -538,6 +555,35 @@ TEST(Service, ADepartureThatEndedSurvivesASigkillAndTheRestartCountsIt) {
   const auto meta = nlohmann::json::parse(testing::ReadFile((folder / "departure.json").string()));
   EXPECT_EQ(meta["end"], "tracks-ended") << meta.dump(2);
   EXPECT_GT(meta["states"]["smoothed"].get<int>(), 20);
+  // The side camera's 30 frames, 10 from before the start, every 2nd; each a
+  // colour JPEG of its picture size (ExpectComplete checked their hashes).
+  const auto& side = meta["side_camera"];
+  ASSERT_TRUE(side.is_object()) << meta.dump(2);
+  EXPECT_EQ(side["name"], "side");
+  EXPECT_EQ(side["complete"], true) << side.dump(2);
+  ASSERT_EQ(side["frames"].size(), 30u) << side.dump(2);
+  // Those before the start come first: up to 10 (the cameras started
+  // together here, and the departure opens soon after, so fewer may exist).
+  const std::string trigger = side["trigger_utc"];
+  std::size_t before = 0;
+  for (std::size_t i = 0; i < side["frames"].size(); ++i) {
+    const auto& f = side["frames"][i];
+    const std::string utc = f["utc"];
+    if (utc <= trigger) {
+      EXPECT_EQ(before++, i) << utc << " " << trigger;
+    }
+    if (i > 0) {
+      EXPECT_EQ(f["index"].get<int>() - side["frames"][i - 1]["index"].get<int>(), 2) << i;
+    }
+    const cv::Mat picture = cv::imread((folder / f["file"].get<std::string>()).string());
+    ASSERT_EQ(picture.cols, image.width) << f.dump();
+    ASSERT_EQ(picture.rows, image.height) << f.dump();
+  }
+  EXPECT_GE(before, 1u);
+  EXPECT_LE(before, 10u);
+  ASSERT_EQ(meta["camera_health"]["cameras"].size(), 3u);
+  EXPECT_EQ(meta["camera_health"]["cameras"][2]["role"], "side");
+  EXPECT_GT(meta["camera_health"]["cameras"][2]["frames"].get<int>(), 100);
   ASSERT_TRUE(WaitUntil([&] { return Status(status)["departures"]["today"] == 1; }, 5));
   service->Kill();
   // Whatever it was doing, a SIGKILL leaves the ended departure whole.

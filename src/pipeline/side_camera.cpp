@@ -147,6 +147,11 @@ bool SideCamera::WaitComplete(std::chrono::milliseconds timeout) {
          buffer_.complete();
 }
 
+bool SideCamera::ended() const {
+  const std::lock_guard lock(m_);
+  return ended_;
+}
+
 std::string SideCamera::error() const {
   const std::lock_guard lock(m_);
   return error_;

@@ -51,6 +51,58 @@ const toml::table* SubTable(const toml::table& doc, std::string_view name,
   return n->as_table();
 }
 
+// The keys of a live camera's connection, common to [[camera]] and
+// [side_camera].
+void ReadSourceKeys(TomlOptionReader& r, video::LiveSourceOptions& s) {
+  r.String("name", s.name);
+  r.String("url", s.url);
+  r.Number("open_timeout_s", s.open_timeout_s);
+  r.Number("stall_after_s", s.stall_after_s);
+  r.Number("frozen_after_s", s.frozen_after_s);
+  r.Number("backoff_initial_s", s.backoff_initial_s);
+  r.Number("backoff_max_s", s.backoff_max_s);
+  r.String("rtsp_transport", s.rtsp_transport);
+}
+
+// [side_camera]: what it is, and its burst.
+SideCameraConfig ReadSideCamera(const toml::table& t, const std::string& path,
+                                const std::set<std::string>& stereo_names, toml::table& echo) {
+  TomlOptionReader r(t, path, "side_camera");
+  r.EchoTo(&echo);
+  SideCameraConfig c;
+  auto& s = c.source;
+  auto& b = c.burst;
+  s.name = "side";
+  ReadSourceKeys(r, s);
+  r.Int("width", s.size.width);
+  r.Int("height", s.size.height);
+  r.Int("frames", b.frames);
+  r.Int("frames_before", b.frames_before);
+  r.Int("every", b.every);
+  r.Int("slack_frames", b.slack_frames);
+  r.Int("jpeg_quality", b.jpeg_quality);
+  r.Number("clock_offset_s", b.clock_offset_s);
+  r.RejectUnknown();
+  if (s.url.empty()) r.Fail(t.source(), "key 'url' is required");
+  if (s.size.width < 16 || s.size.width > 8192)
+    r.FailAt("width", "key 'width' (the side camera's image width, px) must be in [16, 8192]");
+  if (s.size.height < 16 || s.size.height > 8192)
+    r.FailAt("height", "key 'height' (the side camera's image height, px) must be in [16, 8192]");
+  if (stereo_names.count(s.name))
+    r.FailAt("name", fmt::format("side camera '{}' has the name of a [[camera]]", s.name));
+  s.keep_color = true;
+  s.plane = video::Plane::kGray;  // only its frozen-picture check looks at it
+  if (const auto why = s.Validate(); !why.empty()) r.Fail(t.source(), why);
+  b.name = s.name;
+  if (const auto why = b.Validate(); !why.empty()) {
+    // "frames_before must be ..." → at that key's line, "key 'frames_before' must be ...".
+    const std::string key = why.substr(0, why.find(' '));
+    r.FailAt(key, "key '" + key + "'" + why.substr(key.size()));
+  }
+  echo.insert_or_assign("url", video::RedactUrl(s.url));
+  return c;
+}
+
 }  // namespace
 
 ServiceConfig LoadServiceConfig(const std::string& path) {
@@ -67,12 +119,12 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
         fmt::format("{}:{}:{}: TOML syntax error: {}", path, b.line, b.column, e.description()));
   }
   for (auto&& [key, node] : doc) {
-    static const std::set<std::string, std::less<>> kTables = {"service",   "hours",   "pipeline",
-                                                               "departure", "tracker", "camera"};
+    static const std::set<std::string, std::less<>> kTables = {
+        "service", "hours", "pipeline", "departure", "tracker", "camera", "side_camera"};
     if (!kTables.count(key.str()))
       throw ConfigError(
           fmt::format("{}: unknown table '{}' (known: [service], [hours], [pipeline], [departure], "
-                      "[tracker], [[camera]])",
+                      "[tracker], [[camera]], [side_camera])",
                       Where(path, key.source()), key.str()));
   }
   toml::table effective;
@@ -197,15 +249,8 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
       r.EchoTo(&echo);
       CameraConfig cc;
       auto& s = cc.source;
-      r.String("name", s.name);
-      r.String("url", s.url);
+      ReadSourceKeys(r, s);
       r.String("calibration", cc.calibration);
-      r.Number("open_timeout_s", s.open_timeout_s);
-      r.Number("stall_after_s", s.stall_after_s);
-      r.Number("frozen_after_s", s.frozen_after_s);
-      r.Number("backoff_initial_s", s.backoff_initial_s);
-      r.Number("backoff_max_s", s.backoff_max_s);
-      r.String("rtsp_transport", s.rtsp_transport);
       r.RejectUnknown();
       if (s.name.empty()) r.Fail(t.source(), "key 'name' is required");
       if (!names.insert(s.name).second)
@@ -228,6 +273,11 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
       throw ConfigError(fmt::format("{}: {} [[camera]] table(s); the stereo pair needs two",
                                     Where(path, n->source()), c.cameras.size()));
     effective.insert("camera", std::move(echo_cameras));
+    if (const toml::table* side = SubTable(doc, "side_camera", path)) {
+      toml::table echo;
+      c.side_camera = ReadSideCamera(*side, path, names, echo);
+      effective.insert("side_camera", std::move(echo));
+    }
   }
   std::ostringstream out;
   out << toml::toml_formatter(effective) << "\n";

@@ -17,6 +17,7 @@
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
 #include "deptrack/pipeline/departure_record.hpp"
+#include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/service/config.hpp"
 #include "deptrack/service/health.hpp"
 #include "deptrack/track/start_region.hpp"
@@ -78,15 +79,24 @@ void CountToday(Tally& t, const std::string& root) {
   }
 }
 
+// One camera's connection: a stereo camera's (the pipeline's stream
+// `stream`) or the side camera's.
+struct Link {
+  std::string name;
+  video::LiveSource* source = nullptr;  // owned by the pipeline or the side camera
+  int stream = -1;                      // the pipeline's index; -1: the side camera
+  const char* role() const { return stream < 0 ? "side" : "stereo"; }
+};
+
 // One run of the pipeline on the configured cameras.
 struct Running {
   std::vector<std::unique_ptr<camera::Camera>> models;
-  std::vector<video::LiveSource*> sources;  // owned by the pipeline
-  std::vector<std::string> names;           // the cameras', in that order
+  std::vector<Link> links;  // the stereo cameras in the pipeline's order, then the side camera
+  std::unique_ptr<pipeline::SideCamera> side;
   std::unique_ptr<pipeline::DepartureRecorder> recorder;
   std::unique_ptr<pipeline::Pipeline> pipeline;
   Steady::time_point started = Steady::now();
-  std::vector<std::int64_t> last_frames;  // for fps
+  std::vector<std::int64_t> last_frames;  // per link, for fps
   Steady::time_point last_sample = Steady::now();
   // The link counters when the last departure was written (or the cameras
   // started): a departure's metadata gets what changed since (writer thread).
@@ -95,16 +105,23 @@ struct Running {
   TimeNs health_since = NowUtc();
 };
 
+// Frames the pipeline dropped for a link (its tracker was behind); the
+// side camera's ring never drops what a burst needs.
+std::int64_t Dropped(const Link& l, const pipeline::Progress& p) {
+  return l.stream < 0 ? 0 : p.frames_dropped[static_cast<std::size_t>(l.stream)];
+}
+
 // The cameras' health since the previous departure was written (or the
 // cameras started): the window that holds this departure.
 ordered_json HealthSinceLast(Running& r) {
   const auto progress = r.pipeline->progress();
   ordered_json cams = ordered_json::array();
-  for (std::size_t i = 0; i < r.sources.size(); ++i) {
-    const auto h = r.sources[i]->health();
+  for (std::size_t i = 0; i < r.links.size(); ++i) {
+    const auto h = r.links[i].source->health();
     const auto& b = r.health_base[i];
-    const std::int64_t dropped = progress.frames_dropped[i];
-    cams.push_back({{"name", r.names[i]},
+    const std::int64_t dropped = Dropped(r.links[i], progress);
+    cams.push_back({{"name", r.links[i].name},
+                    {"role", r.links[i].role()},
                     {"state", std::string(video::ToString(h.state))},
                     {"frames", h.frames - b.frames},
                     {"reconnects", h.losses - b.losses},
@@ -141,10 +158,15 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally) {
       st.tracker =
           track::WithRunwayStartRegion(s.config.tracker, *st.camera, cal.image, s.site.Runway());
     auto src = std::make_unique<video::LiveSource>(cc.source);
-    r->sources.push_back(src.get());
-    r->names.push_back(cc.source.name);
+    r->links.push_back({cc.source.name, src.get(), static_cast<int>(i)});
     st.source = std::move(src);
     streams.push_back(std::move(st));
+  }
+  if (const auto& sc = s.config.side_camera) {
+    auto src = std::make_unique<video::LiveSource>(sc->source);
+    r->links.push_back({sc->source.name, src.get(), -1});
+    r->side = std::make_unique<pipeline::SideCamera>(std::move(src), sc->burst);
+    r->side->Start();
   }
   pipeline::DepartureRecordOptions ro;
   ro.root = s.config.data_dir + "/departures";
@@ -155,8 +177,9 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally) {
   ro.configuration = s.config.text;
   Running* self = r.get();
   ro.camera_health = [self](const pipeline::DepartureSession&) { return HealthSinceLast(*self); };
-  r->health_base.resize(s.config.cameras.size());
-  r->dropped_base.assign(s.config.cameras.size(), 0);
+  ro.side_camera = r->side.get();
+  r->health_base.resize(r->links.size());
+  r->dropped_base.assign(r->links.size(), 0);
   r->recorder = std::make_unique<pipeline::DepartureRecorder>(
       std::move(ro), [&tally](const std::string& folder, const pipeline::DepartureSession&) {
         tally.Add(folder);
@@ -164,26 +187,29 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally) {
   r->pipeline = std::make_unique<pipeline::Pipeline>(std::move(streams), s.config.pipeline,
                                                      r->recorder.get());
   r->pipeline->Start();
-  r->last_frames.assign(s.config.cameras.size(), 0);
+  r->last_frames.assign(r->links.size(), 0);
   return r;
 }
 
 void Stop(std::unique_ptr<Running>& r) {
   if (!r) return;
   r->pipeline->RequestStop();
+  // The departure in progress is written with the side camera still
+  // delivering; it stops after.
   const auto result = r->pipeline->Wait();
+  if (r->side) r->side->Stop();
   if (result.sink_errors > 0)
     spdlog::error("{} departure(s) could not be written: {}", result.sink_errors,
                   result.first_sink_error);
   r.reset();
 }
 
-std::string Summary(const ServiceSetup& s, const Running* r, Tally& t, bool in_hours) {
+std::string Summary(const Running* r, Tally& t, bool in_hours) {
   if (!r) return fmt::format("outside operating hours; {} departures today", t.Today());
   std::string cams;
-  for (std::size_t i = 0; i < r->sources.size(); ++i)
-    cams += fmt::format("{}{} {}", cams.empty() ? "" : ", ", s.config.cameras[i].source.name,
-                        video::ToString(r->sources[i]->health().state));
+  for (const auto& l : r->links)
+    cams += fmt::format("{}{} {}", cams.empty() ? "" : ", ", l.name,
+                        video::ToString(l.source->health().state));
   return fmt::format("{}; {} departures today{}", cams, t.Today(), in_hours ? "" : " (closing)");
 }
 
@@ -199,14 +225,15 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) 
     const double dt = std::chrono::duration<double>(now - r->last_sample).count();
     const std::int64_t mono_now =
         std::chrono::duration_cast<std::chrono::nanoseconds>(now.time_since_epoch()).count();
-    for (std::size_t i = 0; i < r->sources.size(); ++i) {
-      const auto h = r->sources[i]->health();
-      const std::int64_t frames = progress.frames_read[i];
-      const double fps = dt > 0 ? static_cast<double>(frames - r->last_frames[i]) / dt : 0.0;
-      r->last_frames[i] = frames;
+    for (std::size_t i = 0; i < r->links.size(); ++i) {
+      const Link& l = r->links[i];
+      const auto h = l.source->health();
+      const double fps = dt > 0 ? static_cast<double>(h.frames - r->last_frames[i]) / dt : 0.0;
+      r->last_frames[i] = h.frames;
       cams.push_back(
-          {{"name", s.config.cameras[i].source.name},
-           {"url", r->sources[i]->description()},
+          {{"name", l.name},
+           {"role", l.role()},
+           {"url", l.source->description()},
            {"state", std::string(video::ToString(h.state))},
            {"fps", fps},
            {"last_frame_age_s", h.last_frame_mono_ns > 0
@@ -218,7 +245,7 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) 
            {"frozen", h.frozen},
            {"failed_connects", h.failed_opens},
            {"refused", h.refused},
-           {"frames_dropped", progress.frames_dropped[i]},
+           {"frames_dropped", Dropped(l, progress)},
            {"stream_clock", h.stream_clock},
            {"last_error",
             h.last_error.empty() ? ordered_json(nullptr) : ordered_json(h.last_error)}});
@@ -248,16 +275,18 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) 
   return j;
 }
 
+// The stereo pair is what tracks; a side camera that is down costs only
+// its pictures, and is not waited for.
 bool AllStreaming(const Running& r) {
-  for (const auto* src : r.sources)
-    if (src->health().state != video::LinkState::kStreaming) return false;
+  for (const auto& l : r.links)
+    if (l.stream >= 0 && l.source->health().state != video::LinkState::kStreaming) return false;
   return true;
 }
 
 bool StagesAlive(const Running* r) {
   if (!r) return true;  // outside hours: nothing to be stuck
   const auto p = r->pipeline->progress();
-  return p.stages_running == p.stages_total;
+  return p.stages_running == p.stages_total && !(r->side && r->side->ended());
 }
 
 }  // namespace
@@ -314,7 +343,7 @@ int RunService(const std::string& config_path) {
       sd_notify(0, "READY=1");
     }
     // STATUS= when it says something new: systemd keeps only the last.
-    if (std::string summary = Summary(setup, run.get(), tally, in_hours); summary != last_summary) {
+    if (std::string summary = Summary(run.get(), tally, in_hours); summary != last_summary) {
       sd_notify(0, ("STATUS=" + summary).c_str());
       last_summary = std::move(summary);
     }

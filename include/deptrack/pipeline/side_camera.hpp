@@ -106,6 +106,7 @@ class SideCamera {
   const std::string& name() const { return options_.name; }
   video::FrameSource& source() { return *source_; }
   std::string error() const;  // why the source ended early, or empty
+  bool ended() const;         // its thread has ended (stopped, or the source failed)
 
  private:
   void Loop();

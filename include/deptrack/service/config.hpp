@@ -9,6 +9,9 @@
 //   [departure]  end_after_s, max_length_s, preroll_s
 //   [tracker]    the tracker options (config/tracker.toml's keys)
 //   [[camera]]   name, url, calibration, and the live source's timeouts
+//   [side_camera] (optional) name, url, width, height, the live source's
+//                timeouts, frames, frames_before, every, slack_frames,
+//                jpeg_quality, clock_offset_s
 //
 // Every key is checked when the file is loaded: unknown keys, wrong types
 // and values out of range are ConfigError naming the file, line, table and
@@ -23,6 +26,7 @@
 
 #include "deptrack/camera/calibration_file.hpp"
 #include "deptrack/pipeline/pipeline.hpp"
+#include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/track/tracker.hpp"
 #include "deptrack/video/live_source.hpp"
@@ -43,6 +47,13 @@ struct CameraConfig {
   std::string calibration;          // the calibration file
 };
 
+// The side camera: not calibrated, only recorded (a burst of colour frames
+// around each departure's start, for identifying the aircraft).
+struct SideCameraConfig {
+  video::LiveSourceOptions source;  // keep_color; size from width × height
+  pipeline::SideCameraOptions burst;
+};
+
 struct ServiceConfig {
   std::string file;  // where it was read from
   std::string text;  // as read: stored with every departure
@@ -59,6 +70,7 @@ struct ServiceConfig {
   pipeline::PipelineOptions pipeline;  // live: frames dropped, not waited for
   track::TrackerOptions tracker;
   std::vector<CameraConfig> cameras;
+  std::optional<SideCameraConfig> side_camera;
   std::string effective;  // every key's value in effect, as TOML
 };
 
