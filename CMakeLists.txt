@@ -32,6 +32,9 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+# USB/CSI cameras (v4l2:///dev/videoN): libv4l2 also converts the formats
+# some drivers alone offer (Bayer, vendor-specific) to the ones we ask for.
+pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
 # The health endpoint: cpp-httplib serves, prometheus-cpp writes the text format.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(prometheus-cpp CONFIG REQUIRED)
@@ -83,7 +86,8 @@ target_compile_definitions(deptrack_lib PUBLIC DEPTRACK_VERSION="${PROJECT_VERSI
 target_link_libraries(deptrack_lib PUBLIC Eigen3::Eigen Ceres::ceres ${GeographicLib_LIBRARIES}
                                           spdlog::spdlog fmt::fmt tomlplusplus::tomlplusplus
                                           ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBAV
-                                          OpenSSL::Crypto nlohmann_json::nlohmann_json PkgConfig::SYSTEMD)
+                                          OpenSSL::Crypto nlohmann_json::nlohmann_json PkgConfig::SYSTEMD
+                                          PkgConfig::LIBV4L2)
 target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS}
                                                       ${OpenCV_INCLUDE_DIRS}
                                                       ${READERWRITERQUEUE_INCLUDE_DIR})

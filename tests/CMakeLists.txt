@@ -30,3 +30,7 @@ file(GLOB DEPTRACK_FUZZ_TARGET_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/fuz
 target_sources(fuzz_regression_test PRIVATE ${DEPTRACK_FUZZ_TARGET_SOURCES})
 target_include_directories(fuzz_regression_test PRIVATE ${CMAKE_SOURCE_DIR}/fuzz)
 target_compile_definitions(fuzz_regression_test PRIVATE DEPTRACK_FUZZ_DIR="${CMAKE_SOURCE_DIR}/fuzz")
+
+# The V4L2 source's tests drive its capture logic (src/video/v4l2_link.hpp,
+# internal) over a fake device.
+target_include_directories(v4l2_source_test PRIVATE ${CMAKE_SOURCE_DIR}/src)

@@ -153,6 +153,7 @@ TEST(ServiceConfig, EveryBadConfigurationIsNamedAndExits78) {
       {replace("calibration = \"remote.toml\"", "calibration = \"master.toml\""),
        "calibration of camera 'master'"},
       {replace("stall_after_s = 2.0", "stall_after_s = -1"), "stall_after_s"},
+      {replace("stall_after_s = 2.0", "v4l2_format = \"rgb\""), "v4l2_format"},
       {good.substr(0, good.find("[[camera]]\nname = \"remote\"")), "needs two"},
       {good + "\nnot toml at all ==\n", "syntax"},
       {good + "\n[side_camera]\nurl = \"http://127.0.0.1:3/c\"\nheight = 480\n", "'width'"},

@@ -62,6 +62,7 @@ void ReadSourceKeys(TomlOptionReader& r, video::LiveSourceOptions& s) {
   r.Number("backoff_initial_s", s.backoff_initial_s);
   r.Number("backoff_max_s", s.backoff_max_s);
   r.String("rtsp_transport", s.rtsp_transport);
+  r.String("v4l2_format", s.v4l2_format);
 }
 
 // [side_camera]: what it is, and its burst.

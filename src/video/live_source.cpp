@@ -8,6 +8,8 @@
 
 #include "deptrack/core/error.hpp"
 #include "video/av_decoder.hpp"
+#include "video/picture_link.hpp"
+#include "video/v4l2_link.hpp"
 
 namespace deptrack::video {
 namespace {
@@ -60,11 +62,20 @@ std::string LiveSourceOptions::Validate() const {
     return "backoff_max_s must be >= backoff_initial_s";
   if (rtsp_transport != "tcp" && rtsp_transport != "udp")
     return "rtsp_transport must be \"tcp\" or \"udp\"";
+  if (const auto path = detail::V4l2DevicePath(url); path && path->empty())
+    return "url: a V4L2 camera is v4l2:///dev/videoN (three slashes: an absolute path)";
+  if (!detail::ParseV4l2Format(v4l2_format))
+    return "v4l2_format must be \"auto\", \"mjpeg\" or \"yuyv\"";
   return {};
 }
 
 LiveSource::LiveSource(LiveSourceOptions options)
-    : options_(std::move(options)), redacted_(RedactUrl(options_.url)) {
+    : LiveSource(std::move(options), detail::OpenPictureLink) {}
+
+LiveSource::LiveSource(LiveSourceOptions options, detail::PictureLinkFactory open_link)
+    : options_(std::move(options)),
+      redacted_(RedactUrl(options_.url)),
+      open_link_(std::move(open_link)) {
   if (const auto why = options_.Validate(); !why.empty())
     throw ConfigError(fmt::format("camera '{}': {}", options_.name, why));
 }
@@ -88,18 +99,10 @@ void LiveSource::Interrupt() {
 
 bool LiveSource::Connect() {
   Update([](LiveSourceHealth& h) { h.state = LinkState::kConnecting; });
-  detail::AvDecoderOptions o;
-  o.plane = options_.plane;
-  o.threads = 1;
-  o.interrupt = [this] { return Interrupted() || SteadyNs() > deadline_ns_.load(); };
-  if (options_.url.rfind("rtsp", 0) == 0)
-    o.format_options["rtsp_transport"] = options_.rtsp_transport;
-  // Enough to find one picture's parameters, not seconds of stream.
-  o.format_options["analyzeduration"] = "1000000";
-  o.format_options["probesize"] = "2000000";
   deadline_ns_.store(SteadyNs() + static_cast<std::int64_t>(options_.open_timeout_s * 1e9));
   try {
-    decoder_ = std::make_unique<detail::AvDecoder>(options_.url, redacted_, o);
+    link_ =
+        open_link_(options_, [this] { return Interrupted() || SteadyNs() > deadline_ns_.load(); });
   } catch (const InputError& e) {
     if (Interrupted()) return false;
     ++failures_in_a_row_;
@@ -123,7 +126,9 @@ bool LiveSource::Connect() {
 }
 
 void LiveSource::Lose(Loss why, const std::string& message) {
-  decoder_.reset();
+  skipped_earlier_ += link_->skipped();
+  const std::int64_t skipped = skipped_earlier_;
+  link_.reset();
   if (!delivered_this_connection_) ++failures_in_a_row_;
   const bool delivered = delivered_this_connection_;
   delivered_this_connection_ = false;
@@ -144,6 +149,7 @@ void LiveSource::Lose(Loss why, const std::string& message) {
         break;
     }
     h.last_error = message;
+    h.skipped = skipped;
     h.state = LinkState::kWaiting;
   });
   spdlog::warn("camera '{}': lost: {}; reconnecting", options_.name, message);
@@ -162,11 +168,11 @@ std::optional<Frame> LiveSource::Next() {
   bool wait_first = false;  // after a loss or a failed attempt
   for (;;) {
     if (Interrupted()) {
-      decoder_.reset();
+      link_.reset();
       Update([](LiveSourceHealth& h) { h.state = LinkState::kStopped; });
       return std::nullopt;
     }
-    if (!decoder_) {
+    if (!link_) {
       if (wait_first && !WaitBackoff()) continue;
       wait_first = true;
       if (!Connect()) continue;
@@ -175,7 +181,7 @@ std::optional<Frame> LiveSource::Next() {
     deadline_ns_.store(SteadyNs() + static_cast<std::int64_t>(options_.stall_after_s * 1e9));
     bool got = false;
     try {
-      got = decoder_->Decode(seq_);
+      got = link_->Read(seq_);
     } catch (const InputError& e) {
       if (Interrupted()) continue;
       wait_first = true;
@@ -191,24 +197,24 @@ std::optional<Frame> LiveSource::Next() {
       Lose(Loss::kClosed, "the stream ended");
       continue;
     }
-    if (decoder_->width() != options_.size.width || decoder_->height() != options_.size.height) {
+    if (link_->width() != options_.size.width || link_->height() != options_.size.height) {
       wait_first = true;
-      Lose(Loss::kRefused, fmt::format("pictures are {}x{}, but the camera is calibrated for {}x{}",
-                                       decoder_->width(), decoder_->height(), options_.size.width,
-                                       options_.size.height));
+      Lose(Loss::kRefused,
+           fmt::format("pictures are {}x{}, but the camera is calibrated for {}x{}", link_->width(),
+                       link_->height(), options_.size.width, options_.size.height));
       continue;
     }
     std::optional<TimeNs> stream_utc;
     if (!delivered_this_connection_) {
-      stream_utc = decoder_->StreamUtc();
+      stream_utc = link_->StreamUtc();
       use_stream_clock_ = stream_utc.has_value();
     } else if (use_stream_clock_) {
-      stream_utc = decoder_->StreamUtc();
+      stream_utc = link_->StreamUtc();
     }
     Frame f;
     f.utc = stream_utc ? *stream_utc : NowUtc();
     f.mono_ns = SteadyNs();
-    decoder_->TakePlane(f.plane, seq_, options_.keep_color ? &f.color : nullptr);
+    link_->TakePlane(f.plane, seq_, options_.keep_color ? &f.color : nullptr);
     const auto now = SteadyClock::now();
     const bool same = SamePicture(f.plane, last_plane_);
     const bool stuck = seq_ > 0 && f.utc <= last_utc_;
@@ -237,7 +243,9 @@ std::optional<Frame> LiveSource::Next() {
           failures > 0 ? fmt::format(" after {} failed attempt(s)", failures) : std::string());
     }
     const bool clock = use_stream_clock_;
+    const std::int64_t skipped = skipped_earlier_ + link_->skipped();
     Update([&](LiveSourceHealth& h) {
+      h.skipped = skipped;
       if (h.state != LinkState::kStreaming) ++h.connects;
       h.state = LinkState::kStreaming;
       ++h.frames;

@@ -2,11 +2,16 @@
 // A live camera as a FrameSource: an RTSP stream (H.264 or MJPEG), an HTTP
 // MJPEG stream as Axis cameras serve it, or anything else libavformat opens
 // from a URL, decoded straight to the tracker's plane (as the file source
-// does). It survives the faults of a camera on a mast beside a runway:
+// does); or a USB/CSI camera through V4L2 (libv4l2), v4l2:///dev/video0 or
+// just /dev/video0, captured at the calibration's size in MJPEG or YUYV
+// (v4l2_format). It survives the faults of a camera on a mast beside a
+// runway:
 //
 //  - Nothing blocks for ever: every open and every read has a deadline,
-//    enforced by libavformat's interrupt callback; Interrupt() ends a wait
-//    at once.
+//    enforced by libavformat's interrupt callback (for V4L2: the wait for a
+//    buffer is polled in slices of 100 ms); Interrupt() ends a wait at
+//    once (V4L2: within a slice). An unplugged V4L2 camera ends the
+//    connection like a closed stream.
 //  - A lost camera is found whether its stream closes, stalls (no frame for
 //    stall_after_s) or freezes (byte-identical pictures, or stamps that do
 //    not advance, for frozen_after_s); frames of another size than the
@@ -19,14 +24,18 @@
 //    any thread).
 //
 // Frames carry a UTC stamp on the stream's own clock where it gives one
-// (RTSP with RTCP sender reports: the capture time of each picture), else
-// the system clock when the picture was decoded; a monotonic stamp; and a
-// sequence number (Frame::index) that counts on across reconnects.
+// (RTSP with RTCP sender reports: the capture time of each picture; V4L2
+// drivers that stamp buffers on the monotonic clock: the capture time,
+// brought to UTC by the current offset between the realtime and monotonic
+// clocks), else the system clock when the picture was decoded; a monotonic
+// stamp; and a sequence number (Frame::index) that counts on across
+// reconnects.
 
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -36,13 +45,18 @@
 
 namespace deptrack::video {
 
+struct LiveSourceOptions;
+
 namespace detail {
-class AvDecoder;
-}
+class PictureLink;
+// Opens one connection (internal; see src/video/picture_link.hpp).
+using PictureLinkFactory = std::function<std::unique_ptr<PictureLink>(
+    const LiveSourceOptions& options, std::function<bool()> interrupt)>;
+}  // namespace detail
 
 struct LiveSourceOptions {
   std::string name;        // the camera, for messages
-  std::string url;         // rtsp://, http://, ... (credentials are never logged)
+  std::string url;         // rtsp://, http://, ... (credentials are never logged), v4l2:///dev/...
   camera::ImageSize size;  // the calibration's image size
   Plane plane = Plane::kGreen;
   double open_timeout_s = 5.0;  // to connect and read the stream's parameters
@@ -52,7 +66,10 @@ struct LiveSourceOptions {
   double backoff_max_s = 4.0;
   std::string rtsp_transport = "tcp";  // "tcp" or "udp"
   bool keep_color = false;             // also deliver the BGR picture (Frame::color)
-  std::string Validate() const;        // empty when valid, else names the field
+  // V4L2 only: "auto" (MJPEG where the camera offers it at the size, else
+  // YUYV), "mjpeg" or "yuyv".
+  std::string v4l2_format = "auto";
+  std::string Validate() const;  // empty when valid, else names the field
 };
 
 enum class LinkState { kConnecting, kStreaming, kWaiting, kStopped };
@@ -69,7 +86,8 @@ struct LiveSourceHealth {
   std::int64_t frozen = 0;        //   identical pictures or stuck stamps
   std::int64_t refused = 0;       //   a picture of another size
   std::int64_t repeated =
-      0;  // pictures not delivered: identical to the last, or stamp not after it
+      0;                     // pictures not delivered: identical to the last, or stamp not after it
+  std::int64_t skipped = 0;  // broken pictures dropped (V4L2: error-flagged, undecodable JPEG)
   std::int64_t last_frame_mono_ns = 0;  // steady clock of the last delivery, 0 = none yet
   bool stream_clock = false;            // the last connection's stamps are the stream's own
   std::string last_error;               // why the last connection ended or failed
@@ -81,6 +99,9 @@ class LiveSource final : public FrameSource {
   // not connect: the first Next() does, so a camera that is down does not
   // hold up the start of the others.
   explicit LiveSource(LiveSourceOptions options);
+  // For tests only: every connection is opened by `open_link` (e.g. a V4L2
+  // link on a fake device) instead of by the URL's scheme.
+  LiveSource(LiveSourceOptions options, detail::PictureLinkFactory open_link);
   ~LiveSource() override;
 
   std::optional<Frame> Next() override;
@@ -105,7 +126,8 @@ class LiveSource final : public FrameSource {
 
   LiveSourceOptions options_;
   std::string redacted_;
-  std::unique_ptr<detail::AvDecoder> decoder_;
+  detail::PictureLinkFactory open_link_;
+  std::unique_ptr<detail::PictureLink> link_;
   std::atomic<bool> interrupted_{false};
   std::atomic<std::int64_t> deadline_ns_{0};  // steady clock; the interrupt callback's
   std::mutex wait_mutex_;
@@ -113,6 +135,7 @@ class LiveSource final : public FrameSource {
   mutable std::mutex health_mutex_;
   LiveSourceHealth health_;
   int failures_in_a_row_ = 0;
+  std::int64_t skipped_earlier_ = 0;  // by the connections before this one
   std::int64_t seq_ = 0;
   bool use_stream_clock_ = false;
   bool delivered_this_connection_ = false;
