@@ -15,3 +15,10 @@ foreach(src ${DEPTRACK_SPEED_BENCH})
   target_compile_options(${name} PRIVATE ${DEPTRACK_WARNINGS})
   target_link_libraries(${name} PRIVATE deptrack_lib benchmark::benchmark benchmark::benchmark_main)
 endforeach()
+# Memory over an accelerated day of departures (a program that prints a
+# table); it renders its departure with the tests' clip.
+if(TARGET deptrack_test_support)
+  add_executable(day_memory ${CMAKE_CURRENT_SOURCE_DIR}/day_memory.cpp)
+  target_compile_options(day_memory PRIVATE ${DEPTRACK_WARNINGS})
+  target_link_libraries(day_memory PRIVATE deptrack_lib deptrack_test_support)
+endif()

@@ -13,17 +13,21 @@
 #     (p50/p99 over the last 4096 states, from the status file);
 #   - resident memory at the end of the warm-up and of the run, and its peak;
 #   - frames delivered and dropped per camera, departures recorded.
-# The third camera ("side") is a copy of the master's installation and
-# calibration, fed the master's video: the load of a third source, not a
-# third viewpoint.
+# The third camera is the installation's side camera ([side_camera]: read,
+# decoded to colour, its burst saved with each departure), fed the master's
+# video. THIRD=tracked makes it a third tracked camera instead (a copy of
+# the master's installation and calibration under the name "side"): the
+# load of three trackers.
 #
 #   bash bench/service_load.sh [path/to/deptrack]     (default build-release/deptrack)
-#   RUN_S=120 WARMUP_S=15 bash bench/service_load.sh
+#   RUN_S=120 WARMUP_S=15 THIRD=tracked bash bench/service_load.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=$(realpath "${1:-build-release/deptrack}")
 run_s=${RUN_S:-60}
 warmup_s=${WARMUP_S:-10}
+third=${THIRD:-side}
+[[ $third == side || $third == tracked ]] || { echo "THIRD must be side or tracked" >&2; exit 2; }
 py=/usr/bin/python3
 
 work=$(mktemp -d /tmp/deptrack-load-XXXXXX)
@@ -80,10 +84,16 @@ http_port=$(free_port)
   echo "end_after_s = 5.0"
   for cam in master remote side; do
     port=$(free_port)
-    echo "[[camera]]"
-    echo "name = \"$cam\""
+    if [[ $cam == side && $third == side ]]; then
+      echo "[side_camera]"
+      echo "width = 640"
+      echo "height = 480"
+    else
+      echo "[[camera]]"
+      echo "name = \"$cam\""
+      echo "calibration = \"${calib[$cam]}\""
+    fi
     echo "url = \"http://127.0.0.1:$port/video.cgi\""
-    echo "calibration = \"${calib[$cam]}\""
     ffmpeg -hide_banner -loglevel error -stream_loop -1 -re -i "${video[$cam]}" -c:v copy \
       -f mpjpeg -content_type "multipart/x-mixed-replace;boundary=ffmpeg" -listen 1 \
       "http://127.0.0.1:$port/video.cgi" > "$work/camera_$cam.log" 2>&1 &
@@ -140,10 +150,12 @@ def load(path):
 a, b = load(f"{work}/cpu0"), load(f"{work}/cpu1")
 wall = t1 - t0
 pct = {k: 100.0 * (b[k] - a.get(k, 0)) / hz / wall for k in b}
-groups = collections.OrderedDict([("read+decode (src:*)", 0.0), ("tracking (track:*)", 0.0),
+groups = collections.OrderedDict([("read+decode (src:*)", 0.0),
+                                  ("side camera (side:*)", 0.0), ("tracking (track:*)", 0.0),
                                   ("fusion", 0.0), ("writer", 0.0), ("other", 0.0)])
 for k, v in pct.items():
     if k.startswith("src:"): groups["read+decode (src:*)"] += v
+    elif k.startswith("side:"): groups["side camera (side:*)"] += v
     elif k.startswith("track:"): groups["tracking (track:*)"] += v
     elif k == "fusion": groups["fusion"] += v
     elif k == "writer": groups["writer"] += v
@@ -154,7 +166,8 @@ for k in sorted(pct):
 for k, v in groups.items():
     print(f"  {k:<22} {v:6.1f}")
 own = groups["tracking (track:*)"] + groups["fusion"] + groups["writer"]
-print(f"  our own work (tracking+fusion+writer) {own:.1f} % of one core; decoding {groups['read+decode (src:*)']:.1f} %")
+print(f"  our own work (tracking+fusion+writer) {own:.1f} % of one core; decoding {groups['read+decode (src:*)']:.1f} %; "
+      f"side camera (read, decode to colour, its bursts) {groups['side camera (side:*)']:.1f} %")
 s = json.load(open(f"{work}/status_end.json"))
 lat = s.get("latency_ms", {})
 print(f"latency frame arrival -> 3-D state: p50 {lat.get('p50')} ms, p99 {lat.get('p99')} ms "
@@ -162,7 +175,7 @@ print(f"latency frame arrival -> 3-D state: p50 {lat.get('p50')} ms, p99 {lat.ge
 print(f"memory: RSS {rss0/1024:.1f} MiB after the warm-up, {rss1/1024:.1f} MiB at the end, "
       f"peak {hwm/1024:.1f} MiB")
 for c in s.get("cameras", []):
-    print(f"camera {c['name']}: {c['state']}, {c['fps']:.1f} fps, {c['frames']} frames, "
+    print(f"camera {c['name']} ({c.get('role')}): {c['state']}, {c['fps']:.1f} fps, {c['frames']} frames, "
           f"{c['frames_dropped']} dropped, {c['reconnects']} reconnects")
 print(f"departures recorded: {s['departures']['total']}")
 EOF

@@ -6,6 +6,7 @@
 // loopback): the departure recorded as a folder after SIGTERM, a bad
 // configuration on SIGHUP refused and the old one kept, the status file,
 // and the sd_notify protocol on a socket the test listens on.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/socket.h>
@@ -388,17 +389,23 @@ nlohmann::json Status(const std::string& path) {
 
 // Real cameras: ffmpeg serving the rendered departure's MJPEG frames as
 // Axis cameras do, at their own pace (-re), once; a third (the side
-// camera) serves the remote camera's video.
+// camera) serves the remote camera's video. One camera: video `i` of the
+// clip from `from_s` on (a camera brought back mid-departure resumes where
+// the departure is).
+std::unique_ptr<testing::ChildProcess> StartCamera(const Installation& inst, const std::string& url,
+                                                   std::size_t i, double from_s = 0.0) {
+  return std::make_unique<testing::ChildProcess>(
+      std::vector<std::string>{
+          "ffmpeg", "-hide_banner", "-loglevel", "error", "-re", "-ss", std::to_string(from_s),
+          "-i", Clip().videos[std::min<std::size_t>(i, 1)], "-c:v", "copy", "-f", "mpjpeg",
+          "-content_type", "multipart/x-mixed-replace;boundary=ffmpeg", "-listen", "1", url},
+      (inst.dir.path() / fmt::format("camera{}-{:.0f}.log", i, from_s)).string());
+}
+
 std::vector<std::unique_ptr<testing::ChildProcess>> StartCameras(
     const Installation& inst, const std::vector<std::string>& urls) {
   std::vector<std::unique_ptr<testing::ChildProcess>> cameras;
-  for (std::size_t i = 0; i < urls.size(); ++i)
-    cameras.push_back(std::make_unique<testing::ChildProcess>(
-        std::vector<std::string>{
-            "ffmpeg", "-hide_banner", "-loglevel", "error", "-re", "-i",
-            Clip().videos[std::min<std::size_t>(i, 1)], "-c:v", "copy", "-f", "mpjpeg",
-            "-content_type", "multipart/x-mixed-replace;boundary=ffmpeg", "-listen", "1", urls[i]},
-        (inst.dir.path() / ("camera" + std::to_string(i) + ".log")).string()));
+  for (std::size_t i = 0; i < urls.size(); ++i) cameras.push_back(StartCamera(inst, urls[i], i));
   return cameras;
 }
 
@@ -526,6 +533,57 @@ TEST(Service, RecordsTheDepartureOnSigtermAndKeepsItsConfigurationOnABadSighup) 
   EXPECT_TRUE(fs::exists(folders.back() / "configuration.toml"));
   EXPECT_TRUE(fs::exists(folders.back() / "smoothed.csv"));
   EXPECT_EQ(Status(status)["departures"]["total"], folders.size());
+}
+
+// A camera killed in the middle of a departure and brought back: the
+// service reconnects, the departure is kept whole (one folder, not two) and
+// its metadata says what happened to the camera.
+TEST(Service, ACameraLostMidDepartureIsReconnectedAndTheDepartureKeptAndMarked) {
+  const auto urls = CameraUrls();
+  Installation inst(Clip().cals, urls);
+  // Long enough for the camera's outage (kill, backoff, restart).
+  inst.Write(ReplaceAll(inst.config, "end_after_s = 3.0", "end_after_s = 6.0"));
+  const std::string log = (inst.dir.path() / "service.log").string();
+  const std::string status = (inst.dir.path() / "data" / "status.json").string();
+  const fs::path root = inst.dir.path() / "data" / "departures";
+  testing::ChildProcess service({Binary(), "run", "--config", inst.Path()}, log);
+  ASSERT_TRUE(WaitUntil([&] { return Status(status).contains("cameras"); }, 20))
+      << testing::ReadFile(log);
+  auto cameras = StartCameras(inst, urls);
+  const auto started = std::chrono::steady_clock::now();
+  const auto states = [&] {
+    const auto j = Status(status);
+    return j.contains("latency_ms") ? j["latency_ms"]["samples"].get<std::int64_t>() : 0;
+  };
+  // The departure is being tracked: 3-D states are coming.
+  ASSERT_TRUE(WaitUntil([&] { return states() > 15; }, 20)) << testing::ReadFile(log);
+  cameras[1]->Kill();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  cameras[1] = StartCamera(inst, urls[1], 1, elapsed);
+  ASSERT_TRUE(WaitUntil([&] { return DepartureFolders(root).size() == 1; }, 60))
+      << testing::ReadFile(log);
+  // The cameras' clip is over; anything after would be a second folder.
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const auto folders = DepartureFolders(root);
+  ASSERT_EQ(folders.size(), 1u) << testing::ReadFile(log);
+  ExpectComplete(folders[0]);
+  const auto meta =
+      nlohmann::json::parse(testing::ReadFile((folders[0] / "departure.json").string()));
+  EXPECT_EQ(meta["end"], "tracks-ended") << meta.dump(2);
+  EXPECT_GT(meta["states"]["smoothed"].get<int>(), 20) << meta.dump(2);
+  const auto& health = meta["camera_health"];
+  // The window runs to the writing, after the clip ended (each camera's
+  // stream then closed, once): the remote lost its stream once more.
+  EXPECT_GE(health["faults"].get<int>(), 1) << health.dump(2);
+  EXPECT_EQ(health["cameras"][1]["reconnects"].get<int>(),
+            health["cameras"][0]["reconnects"].get<int>() + 1)
+      << health.dump(2);
+  // Both cameras' observations are in it, from before and after the outage.
+  for (const auto& c : meta["cameras"]) EXPECT_GT(c["detections"].get<int>(), 30) << c.dump();
+  service.Signal(SIGTERM);
+  EXPECT_EQ(service.Wait(30), 0) << testing::ReadFile(log);
 }
 
 // The departure ends while the service runs (the cameras play it once and

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utility.hpp>
 #include <optional>
 
 #include "deptrack/core/error.hpp"
@@ -134,9 +135,16 @@ ordered_json HealthSinceLast(Running& r) {
     r.health_base[i] = h;
     r.dropped_base[i] = dropped;
   }
+  // What went wrong with any camera in the window, in one number: a
+  // departure with faults > 0 was recorded through an outage.
+  std::int64_t faults = 0;
+  for (const auto& c : cams)
+    for (const char* k : {"reconnects", "stalls", "frozen", "failed_connects", "refused"})
+      faults += c[k].get<std::int64_t>();
   const TimeNs now = NowUtc();
   ordered_json j = {{"since_utc", FormatUtc(r.health_since, TimeBase::kUnixEpoch)},
                     {"until_utc", FormatUtc(now, TimeBase::kUnixEpoch)},
+                    {"faults", faults},
                     {"cameras", cams}};
   r.health_since = now;
   return j;
@@ -293,6 +301,10 @@ bool StagesAlive(const Running* r) {
 
 int RunService(const std::string& config_path) {
   ServiceSetup setup = LoadServiceSetup(config_path);
+  // Each camera has its own tracker thread: OpenCV's own worker pool (TBB)
+  // inside them only adds hand-overs and spinning (measured by
+  // bench/service_load.sh: README, "The live service under load").
+  cv::setNumThreads(0);
   ApplyTimeZone(setup.config.hours);
   files::EnsureWritableDirectory(setup.config.data_dir, "[service] data_dir");
   files::EnsureWritableDirectory(files::ParentDirectory(setup.config.status_file),
