@@ -586,6 +586,66 @@ TEST(Service, ACameraLostMidDepartureIsReconnectedAndTheDepartureKeptAndMarked) 
   EXPECT_EQ(service.Wait(30), 0) << testing::ReadFile(log);
 }
 
+// The operating hours on a simulated clock (20× real time): the service
+// waits outside the window, starts the cameras when it opens, and when it
+// closes in the middle of a departure writes that departure, stops the
+// cameras and counts it as the day's.
+TEST(Service, TheOperatingWindowOpensAndClosesOnASimulatedClock) {
+  const auto urls = CameraUrls();
+  Installation inst(Clip().cals, urls);
+  // 06:00 to 06:03 Chicago time (CDT on 2026-06-01, UTC-5); the clock
+  // starts at 05:58:30: 4.5 s outside, then 9 s inside.
+  inst.Write(inst.config +
+             "\n[hours]\ntime_zone = \"America/Chicago\"\nstart = \"06:00\"\nend = \"06:03\"\n");
+  const std::string log = (inst.dir.path() / "service.log").string();
+  const std::string status = (inst.dir.path() / "data" / "status.json").string();
+  const fs::path root = inst.dir.path() / "data" / "departures";
+  NotifySocket notify((inst.dir.path() / "notify.sock").string());
+  const auto cameras = StartCameras(inst, urls);  // they wait for the service to connect
+  const auto state = [&] {
+    const auto j = Status(status);
+    return j.is_object() ? j.value("state", "") : "";
+  };
+  const auto states = [&] {
+    const auto j = Status(status);
+    return j.contains("latency_ms") ? j["latency_ms"]["samples"].get<std::int64_t>() : 0;
+  };
+  testing::ChildProcess service(
+      {"env", "NOTIFY_SOCKET=" + (inst.dir.path() / "notify.sock").string(), Binary(), "run",
+       "--config", inst.Path(), "--clock-start", "2026-06-01T10:58:30Z", "--clock-rate", "20"},
+      log);
+  ASSERT_TRUE(WaitUntil([&] { return state() == "outside-hours"; }, 20)) << testing::ReadFile(log);
+  EXPECT_EQ(Status(status)["cameras"].size(), 0u);
+  EXPECT_TRUE(WaitUntil([&] { return notify.Saw("READY=1"); }, 5)) << testing::ReadFile(log);
+  // The window opens: the cameras are read and the departure tracked.
+  ASSERT_TRUE(WaitUntil([&] { return state() == "running"; }, 20)) << testing::ReadFile(log);
+  EXPECT_GE(Status(status)["time_utc"].get<std::string>(), "2026-06-01T11:00:00");
+  ASSERT_TRUE(WaitUntil([&] { return states() > 10; }, 20)) << testing::ReadFile(log);
+  EXPECT_TRUE(DepartureFolders(root).empty());
+  // It closes at 06:03 with the aircraft still in view: the departure is
+  // written (closed by the end of the stream) and the day counts it.
+  ASSERT_TRUE(WaitUntil([&] { return state() == "outside-hours"; }, 30)) << testing::ReadFile(log);
+  ASSERT_EQ(DepartureFolders(root).size(), 1u) << testing::ReadFile(log);
+  ExpectComplete(DepartureFolders(root)[0]);
+  const auto meta = nlohmann::json::parse(
+      testing::ReadFile((DepartureFolders(root)[0] / "departure.json").string()));
+  EXPECT_EQ(meta["end"], "stream-ended") << meta.dump(2);
+  EXPECT_GT(meta["states"]["smoothed"].get<int>(), 10);
+  EXPECT_EQ(Status(status)["departures"]["today"], 1);
+  EXPECT_TRUE(WaitUntil(
+      [&] { return notify.Saw("STATUS=outside operating hours; 1 departures today"); }, 5))
+      << testing::ReadFile(log);
+  EXPECT_NE(testing::ReadFile(log).find("outside operating hours: stopping"), std::string::npos);
+  EXPECT_TRUE(service.Running());
+  service.Signal(SIGTERM);
+  EXPECT_EQ(service.Wait(30), 0) << testing::ReadFile(log);
+  // A clock start that is not a date is refused.
+  const auto [rc, out] =
+      Shell(Binary() + " run --config " + inst.Path() + " --clock-start yesterday 2>&1");
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(out.find("--clock-start"), std::string::npos) << out;
+}
+
 // The departure ends while the service runs (the cameras play it once and
 // go quiet: the service closes it on its own), is on disk complete, and
 // stays so through a SIGKILL; the restarted service counts it as today's.

@@ -32,6 +32,8 @@ using nlohmann::ordered_json;
 // What departures the service has recorded (the recorder's hand-off runs
 // on the writer thread; the main loop reads).
 struct Tally {
+  explicit Tally(const ServiceClock& c) : clock(c) {}
+  const ServiceClock& clock;
   std::mutex m;
   std::string day;  // LocalDay of the count
   int today = 0;
@@ -39,7 +41,7 @@ struct Tally {
   std::string last_folder;
   void Add(const std::string& folder) {
     const std::lock_guard lock(m);
-    const std::string d = LocalDay(NowUtc());
+    const std::string d = LocalDay(clock.Now());
     if (d != day) {
       day = d;
       today = 0;
@@ -51,7 +53,7 @@ struct Tally {
   // Departures of the local day now (0 once the day has turned).
   int Today() {
     const std::lock_guard lock(m);
-    return day == LocalDay(NowUtc()) ? today : 0;
+    return day == LocalDay(clock.Now()) ? today : 0;
   }
 };
 
@@ -70,7 +72,7 @@ std::optional<TimeNs> FolderStart(const std::string& name) {
 // Departures already on disk that started today (local day): a restart
 // does not reset the day's count.
 void CountToday(Tally& t, const std::string& root) {
-  const std::string today = LocalDay(NowUtc());
+  const std::string today = LocalDay(t.clock.Now());
   t.day = today;
   std::error_code ec;
   for (const auto& e : std::filesystem::directory_iterator(root, ec)) {
@@ -223,7 +225,7 @@ std::string Summary(const Running* r, Tally& t, bool in_hours) {
 
 ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) {
   ordered_json j;
-  j["time_utc"] = FormatUtc(NowUtc(), TimeBase::kUnixEpoch);
+  j["time_utc"] = FormatUtc(t.clock.Now(), TimeBase::kUnixEpoch);
   j["state"] = r ? "running" : (in_hours ? "starting" : "outside-hours");
   j["config"] = s.config.file;
   ordered_json cams = ordered_json::array();
@@ -299,7 +301,23 @@ bool StagesAlive(const Running* r) {
 
 }  // namespace
 
-int RunService(const std::string& config_path) {
+ServiceClock ServiceClock::Simulated(TimeNs start, double rate) {
+  if (!(rate > 0 && std::isfinite(rate)))
+    throw ConfigError(fmt::format("simulated clock: rate {} must be > 0", rate));
+  ServiceClock c;
+  c.start_ = start;
+  c.rate_ = rate;
+  c.origin_ = Steady::now();
+  return c;
+}
+
+TimeNs ServiceClock::Now() const {
+  if (rate_ <= 0) return NowUtc();
+  return start_ +
+         FromSeconds(rate_ * std::chrono::duration<double>(Steady::now() - origin_).count());
+}
+
+int RunService(const std::string& config_path, const ServiceClock& clock) {
   ServiceSetup setup = LoadServiceSetup(config_path);
   // Each camera has its own tracker thread: OpenCV's own worker pool (TBB)
   // inside them only adds hand-overs and spinning (measured by
@@ -322,8 +340,11 @@ int RunService(const std::string& config_path) {
 
   std::uint64_t watchdog_usec = 0;
   const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
-  Tally tally;
+  Tally tally(clock);
   CountToday(tally, setup.config.data_dir + "/departures");
+  if (clock.simulated())
+    spdlog::warn("simulated clock: the operating hours and the day run from {} at {}x",
+                 FormatUtc(clock.Now(), TimeBase::kUnixEpoch), clock.rate());
   std::unique_ptr<Running> run;
   bool ready = false;
   std::string last_summary;
@@ -331,7 +352,7 @@ int RunService(const std::string& config_path) {
   spdlog::info("deptrack {} service: {} cameras, departures to {}/departures", DEPTRACK_VERSION,
                setup.config.cameras.size(), setup.config.data_dir);
   for (;;) {
-    const bool in_hours = InOperatingHours(setup.config.hours, NowUtc());
+    const bool in_hours = InOperatingHours(setup.config.hours, clock.Now());
     if (in_hours && !run) {
       spdlog::info("inside operating hours: starting the cameras");
       run = Start(setup, tally);

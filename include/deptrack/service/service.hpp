@@ -19,13 +19,38 @@
 //    stalls, frozen pictures, failed connects, frames dropped; departures
 //    today and in all; the last departure's folder.
 
+#include <chrono>
 #include <string>
 
+#include "deptrack/core/time.hpp"
+
 namespace deptrack::service {
+
+// The calendar the service runs by: the operating hours, the day the
+// departures are counted in, the status's time. The real clock, or (for
+// tests and demonstrations: `deptrack run --clock-start UTC --clock-rate R`)
+// a simulated one that starts at a given instant and runs R times as fast,
+// so that a test sees the window open and close in seconds. The cameras'
+// stamps, and so the departures' times, are always the cameras' own.
+class ServiceClock {
+ public:
+  static ServiceClock Real() { return ServiceClock(); }
+  // Throws ConfigError unless rate > 0 and finite.
+  static ServiceClock Simulated(TimeNs start, double rate);
+  TimeNs Now() const;
+  bool simulated() const { return rate_ > 0; }
+  double rate() const { return rate_; }
+
+ private:
+  ServiceClock() = default;
+  TimeNs start_ = 0;
+  double rate_ = 0;  // 0: real
+  std::chrono::steady_clock::time_point origin_;
+};
 
 // Runs until SIGTERM or SIGINT; returns the exit code (0). Throws
 // ConfigError for a bad configuration at start-up (exit 78), InputError
 // when the data folder cannot be written.
-int RunService(const std::string& config_path);
+int RunService(const std::string& config_path, const ServiceClock& clock = ServiceClock::Real());
 
 }  // namespace deptrack::service
