@@ -537,19 +537,42 @@ TEST(Service, RecordsTheDepartureOnSigtermAndKeepsItsConfigurationOnABadSighup) 
 
 // A camera killed in the middle of a departure and brought back: the
 // service reconnects, the departure is kept whole (one folder, not two) and
-// its metadata says what happened to the camera.
-TEST(Service, ACameraLostMidDepartureIsReconnectedAndTheDepartureKeptAndMarked) {
-  const auto urls = CameraUrls();
+// its metadata says what happened to the camera. Once with the master on
+// GStreamer's RTSP server (the camera killed is the RTSP server), once with
+// the remote's MJPEG server killed.
+void LoseACameraMidDeparture(bool rtsp) {
+  SCOPED_TRACE(rtsp ? "RTSP master killed" : "MJPEG remote killed");
+  auto urls = CameraUrls();
+  const int rtsp_port = testing::FreeTcpPort();
+  if (rtsp) urls[0] = "rtsp://127.0.0.1:" + std::to_string(rtsp_port) + "/cam";
+  const std::size_t lost = rtsp ? 0 : 1, kept = 1 - lost;
   Installation inst(Clip().cals, urls);
   // Long enough for the camera's outage (kill, backoff, restart).
   inst.Write(ReplaceAll(inst.config, "end_after_s = 3.0", "end_after_s = 6.0"));
   const std::string log = (inst.dir.path() / "service.log").string();
   const std::string status = (inst.dir.path() / "data" / "status.json").string();
   const fs::path root = inst.dir.path() / "data" / "departures";
+  // An RTSP camera playing `video` (from its start for each client).
+  const auto rtsp_camera = [&](const std::string& video, const std::string& name) {
+    const auto& image = Clip().cals[0].image;
+    auto p = std::make_unique<testing::ChildProcess>(
+        std::vector<std::string>{"/usr/bin/python3",
+                                 testing::RepoPath("tests/support/rtsp_server.py"),
+                                 std::to_string(rtsp_port), "cam", "file:" + video,
+                                 std::to_string(image.width), std::to_string(image.height), "15"},
+        (inst.dir.path() / (name + ".log")).string());
+    EXPECT_TRUE(testing::WaitForTcpPort(rtsp_port, 20)) << "the RTSP server did not start";
+    return p;
+  };
+  // Both cameras wait before the service starts and play from their start
+  // when it connects: its first attempts find both, and their pictures are
+  // of the same instant (the stamps are the arrival's).
+  std::vector<std::unique_ptr<testing::ChildProcess>> cameras(2);
+  cameras[0] = rtsp ? rtsp_camera(Clip().videos[0], "rtsp") : StartCamera(inst, urls[0], 0);
+  cameras[1] = StartCamera(inst, urls[1], 1);
+  // (Not probed: ffmpeg's server serves one connection.) A first attempt
+  // that comes too early fails for both, and both are tried again together.
   testing::ChildProcess service({Binary(), "run", "--config", inst.Path()}, log);
-  ASSERT_TRUE(WaitUntil([&] { return Status(status).contains("cameras"); }, 20))
-      << testing::ReadFile(log);
-  auto cameras = StartCameras(inst, urls);
   const auto started = std::chrono::steady_clock::now();
   const auto states = [&] {
     const auto j = Status(status);
@@ -557,11 +580,22 @@ TEST(Service, ACameraLostMidDepartureIsReconnectedAndTheDepartureKeptAndMarked) 
   };
   // The departure is being tracked: 3-D states are coming.
   ASSERT_TRUE(WaitUntil([&] { return states() > 15; }, 20)) << testing::ReadFile(log);
-  cameras[1]->Kill();
+  cameras[lost]->Kill();
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  // Back where the departure is by now.
   const double elapsed =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  cameras[1] = StartCamera(inst, urls[1], 1, elapsed);
+  if (rtsp) {
+    const std::string rest = (inst.dir.path() / "rest.avi").string();
+    const auto [rc, out] =
+        Shell(fmt::format("ffmpeg -hide_banner -loglevel error -ss {:.3f} -i {} "
+                          "-c copy {} 2>&1",
+                          elapsed, Clip().videos[0], rest));
+    ASSERT_EQ(rc, 0) << out;
+    cameras[lost] = rtsp_camera(rest, "rtsp-again");
+  } else {
+    cameras[lost] = StartCamera(inst, urls[lost], lost, elapsed);
+  }
   ASSERT_TRUE(WaitUntil([&] { return DepartureFolders(root).size() == 1; }, 60))
       << testing::ReadFile(log);
   // The cameras' clip is over; anything after would be a second folder.
@@ -573,17 +607,25 @@ TEST(Service, ACameraLostMidDepartureIsReconnectedAndTheDepartureKeptAndMarked) 
       nlohmann::json::parse(testing::ReadFile((folders[0] / "departure.json").string()));
   EXPECT_EQ(meta["end"], "tracks-ended") << meta.dump(2);
   EXPECT_GT(meta["states"]["smoothed"].get<int>(), 20) << meta.dump(2);
-  const auto& health = meta["camera_health"];
   // The window runs to the writing, after the clip ended (each camera's
-  // stream then closed, once): the remote lost its stream once more.
+  // stream then closed, once): the lost camera lost its stream once more.
+  const auto& health = meta["camera_health"];
   EXPECT_GE(health["faults"].get<int>(), 1) << health.dump(2);
-  EXPECT_EQ(health["cameras"][1]["reconnects"].get<int>(),
-            health["cameras"][0]["reconnects"].get<int>() + 1)
+  EXPECT_EQ(health["cameras"][lost]["reconnects"].get<int>(),
+            health["cameras"][kept]["reconnects"].get<int>() + 1)
       << health.dump(2);
   // Both cameras' observations are in it, from before and after the outage.
   for (const auto& c : meta["cameras"]) EXPECT_GT(c["detections"].get<int>(), 30) << c.dump();
   service.Signal(SIGTERM);
   EXPECT_EQ(service.Wait(30), 0) << testing::ReadFile(log);
+}
+
+TEST(Service, AnRtspCameraLostMidDepartureIsReconnectedAndTheDepartureKeptAndMarked) {
+  LoseACameraMidDeparture(true);
+}
+
+TEST(Service, AnMjpegCameraLostMidDepartureIsReconnectedAndTheDepartureKeptAndMarked) {
+  LoseACameraMidDeparture(false);
 }
 
 // The operating hours on a simulated clock (20× real time): the service

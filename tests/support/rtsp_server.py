@@ -4,9 +4,11 @@ gir1.2-gst-rtsp-server-1.0, driven through python3-gi, which installs for
 /usr/bin/python3). Serves a live test picture (a moving ball on a
 changing background), encoded as H.264 or as JPEG, at rtsp://127.0.0.1:PORT/MOUNT
 to any number of clients, with RTCP sender reports (the stream's own
-clock).
+clock). Or, with the codec "file:PATH", an MJPEG AVI file's frames as they
+are, as RTP/JPEG at the file's own rate (a camera playing a rendered
+departure), from its start for each client.
 
-usage: rtsp_server.py PORT MOUNT h264|mjpeg WIDTH HEIGHT FPS
+usage: rtsp_server.py PORT MOUNT h264|mjpeg|file:PATH WIDTH HEIGHT FPS
 """
 import sys
 
@@ -24,7 +26,15 @@ def main():
         f"videotestsrc is-live=true pattern=ball background-color=0xff405060 "
         f"! video/x-raw,width={width},height={height},framerate={fps}/1"
     )
-    if codec == "h264":
+    if codec.startswith("file:"):
+        # Decoded and encoded again as 4:2:0 (RTP/JPEG carries 4:2:0 and
+        # 4:2:2 only), paced by the pipeline clock at the file's frame rate
+        # (WIDTH, HEIGHT, FPS are the file's).
+        source = f"filesrc location={codec[5:]} ! avidemux ! jpegdec ! videoconvert"
+        encode = (
+            "video/x-raw,format=I420 ! jpegenc quality=90 ! rtpjpegpay name=pay0 pt=26"
+        )
+    elif codec == "h264":
         encode = (
             "x264enc tune=zerolatency speed-preset=ultrafast key-int-max=15 "
             "! rtph264pay name=pay0 pt=96 config-interval=1"
@@ -39,7 +49,9 @@ def main():
         sys.exit(f"unknown codec {codec}")
     factory = GstRtspServer.RTSPMediaFactory()
     factory.set_launch(f"( {source} ! {encode} )")
-    factory.set_shared(True)
+    # A file is played from its start for each client; a test picture is
+    # one live stream for all.
+    factory.set_shared(not codec.startswith("file:"))
     server = GstRtspServer.RTSPServer()
     server.set_address("127.0.0.1")
     server.set_service(port)
