@@ -21,6 +21,7 @@
 #include "deptrack/pipeline/pipeline.hpp"
 #include "deptrack/plan/plan.hpp"
 #include "deptrack/site/site.hpp"
+#include "support/live_reader.hpp"
 #include "support/process.hpp"
 #include "support/support.hpp"
 
@@ -29,10 +30,9 @@ namespace {
 
 using Steady = std::chrono::steady_clock;
 using testing::ChildProcess;
-
-double Since(Steady::time_point t0) {
-  return std::chrono::duration<double>(Steady::now() - t0).count();
-}
+using testing::Since;
+using testing::SourceReader;
+using testing::WaitFor;
 
 // An Axis-style MJPEG server: ffmpeg encoding `input` (lavfi or a file) to
 // JPEG, served once over HTTP (-listen 1 serves one client, then exits).
@@ -63,35 +63,6 @@ LiveSourceOptions Options(int port, int w = 320, int h = 240) {
   o.backoff_initial_s = 0.2;
   o.backoff_max_s = 1.0;
   return o;
-}
-
-// Next() on its own thread, for the cases where it must block.
-struct Reader {
-  LiveSource& source;
-  std::atomic<int> frames{0};
-  std::atomic<bool> ended{false};
-  std::thread thread;
-  explicit Reader(LiveSource& s) : source(s) {
-    thread = std::thread([this] {
-      while (source.Next()) ++frames;
-      ended = true;
-    });
-  }
-  ~Reader() {
-    source.Interrupt();
-    thread.join();
-  }
-};
-
-// Polls until pred() or timeout_s; the time it took, or -1.
-template <typename P>
-double WaitFor(P pred, double timeout_s) {
-  const auto t0 = Steady::now();
-  while (Since(t0) < timeout_s) {
-    if (pred()) return Since(t0);
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  return -1;
 }
 
 // The first picture delivered after the source has recorded a loss.
@@ -170,7 +141,7 @@ TEST(LiveSource, AStoppedServerIsAStallDetectedWithinItsTime) {
   auto server = MjpegServer(port, log, Moving(320, 240));
   LiveSource source(Options(port));
   for (int i = 0; i < 5; ++i) ASSERT_TRUE(source.Next());
-  Reader reader(source);
+  SourceReader reader(source);
   ASSERT_GE(WaitFor([&] { return reader.frames > 5; }, 10), 0);
   server->Stop();
   const double detected_s = WaitFor([&] { return source.health().stalls >= 1; }, 10);
@@ -201,7 +172,7 @@ TEST(LiveSource, AFrozenPictureIsDetectedAndNotDelivered) {
   auto server = MjpegServer(port, (dir.path() / "server.log").string(),
                             {"-loop", "1", "-framerate", "15", "-i", still});
   LiveSource source(Options(port));
-  Reader reader(source);
+  SourceReader reader(source);
   const double detected_s = WaitFor([&] { return source.health().frozen >= 1; }, 10);
   std::printf("frozen picture detected after %.2f s\n", detected_s);
   ASSERT_GE(detected_s, 0) << source.health().last_error;
@@ -220,7 +191,7 @@ TEST(LiveSource, ACameraThatNeverComesUpIsRetriedAndAStopEndsTheWaitAtOnce) {
   const int fd = testing::SilentListener(hung_port);
   for (const int port : {closed_port, hung_port}) {
     LiveSource source(Options(port));
-    auto reader = std::make_unique<Reader>(source);
+    auto reader = std::make_unique<SourceReader>(source);
     EXPECT_GE(WaitFor([&] { return source.health().failed_opens >= 2; }, 15), 0) << port;
     EXPECT_EQ(reader->frames, 0);
     EXPECT_FALSE(source.health().last_error.empty());
@@ -237,7 +208,7 @@ TEST(LiveSource, PicturesOfAnotherSizeThanTheCalibrationsAreRefused) {
   const int port = testing::FreeTcpPort();
   auto server = MjpegServer(port, (dir.path() / "server.log").string(), Moving(320, 240));
   LiveSource source(Options(port, 640, 480));
-  Reader reader(source);
+  SourceReader reader(source);
   ASSERT_GE(WaitFor([&] { return source.health().refused >= 1; }, 10), 0);
   EXPECT_EQ(reader.frames, 0);
   EXPECT_NE(source.health().last_error.find("320x240"), std::string::npos);

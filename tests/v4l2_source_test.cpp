@@ -24,6 +24,7 @@
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/video/live_source.hpp"
+#include "support/live_reader.hpp"
 #include "video/v4l2_link.hpp"
 
 namespace deptrack::video {
@@ -34,24 +35,13 @@ using detail::V4l2Format;
 using detail::V4l2Link;
 using detail::V4l2LinkOptions;
 using Steady = std::chrono::steady_clock;
+using testing::Since;
+using testing::SourceReader;
+using testing::WaitFor;
 
 constexpr int kW = 160;
 constexpr int kH = 120;
 const std::string kPath = "/dev/fake0";
-
-double Since(Steady::time_point t0) {
-  return std::chrono::duration<double>(Steady::now() - t0).count();
-}
-
-template <typename P>
-double WaitFor(P pred, double timeout_s) {
-  const auto t0 = Steady::now();
-  while (Since(t0) < timeout_s) {
-    if (pred()) return Since(t0);
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return -1;
-}
 
 TimeNs ClockNs(clockid_t clock) {
   timespec t{};
@@ -599,24 +589,6 @@ detail::PictureLinkFactory FakeLinks(std::shared_ptr<FakeCamera> camera) {
   };
 }
 
-struct Reader {
-  LiveSource& source;
-  std::atomic<int> frames{0};
-  std::atomic<bool> ended{false};
-  std::thread thread;
-  explicit Reader(LiveSource& s) : source(s) {
-    thread = std::thread([this] {
-      while (source.Next()) ++frames;
-      ended = true;
-    });
-  }
-  ~Reader() { Stop(); }
-  void Stop() {
-    source.Interrupt();
-    if (thread.joinable()) thread.join();
-  }
-};
-
 TEST(V4l2Source, DeliversFramesStampedOnTheCamerasClock) {
   auto camera = std::make_shared<FakeCamera>();
   camera->feed = true;
@@ -651,7 +623,7 @@ TEST(V4l2Source, AStallIsDetectedAndTheCameraReconnected) {
     const std::lock_guard lock(camera->mutex);
     camera->feed = false;
   }
-  Reader reader(source);
+  SourceReader reader(source);
   const double detected_s = WaitFor([&] { return source.health().stalls >= 1; }, 5);
   ASSERT_GE(detected_s, 0) << source.health().last_error;
   EXPECT_NE(source.health().last_error.find("stalled"), std::string::npos);
@@ -674,7 +646,7 @@ TEST(V4l2Source, AnUnpluggedCameraIsALossAndIsReconnectedWhenBack) {
   LiveSource source(SourceOptions(), FakeLinks(camera));
   for (int i = 0; i < 3; ++i) ASSERT_TRUE(source.Next()) << source.health().last_error;
   camera->Vanish();
-  Reader reader(source);
+  SourceReader reader(source);
   ASSERT_GE(WaitFor([&] { return source.health().closed >= 1; }, 5), 0);
   EXPECT_NE(source.health().last_error.find("the device is gone"), std::string::npos)
       << source.health().last_error;
@@ -694,7 +666,7 @@ TEST(V4l2Source, AnUnpluggedCameraIsALossAndIsReconnectedWhenBack) {
 TEST(V4l2Source, BrokenBuffersAreSkippedAndCountedInTheHealth) {
   auto camera = std::make_shared<FakeCamera>();
   LiveSource source(SourceOptions(), FakeLinks(camera));
-  Reader reader(source);
+  SourceReader reader(source);
   ASSERT_GE(WaitFor([&] { return camera->Streaming(); }, 5), 0);
   camera->Push(KnownPicture(1), V4L2_BUF_FLAG_ERROR);
   camera->Push(KnownPicture(2));
@@ -712,7 +684,7 @@ TEST(V4l2Source, InterruptEndsAWaitForAPicturePromptly) {
   auto o = SourceOptions();
   o.stall_after_s = 60;  // only Interrupt() can end the wait
   LiveSource source(o, FakeLinks(camera));
-  Reader reader(source);
+  SourceReader reader(source);
   ASSERT_GE(WaitFor([&] { return camera->Streaming(); }, 5), 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   const auto t0 = Steady::now();
@@ -726,7 +698,7 @@ TEST(V4l2Source, InterruptEndsAWaitForAPicturePromptly) {
 
 TEST(V4l2Source, AMissingDeviceIsRetriedWithAClearErrorAndInterruptEndsTheWait) {
   LiveSource source(SourceOptions("v4l2:///dev/nonexistent"));
-  Reader reader(source);
+  SourceReader reader(source);
   ASSERT_GE(WaitFor([&] { return source.health().failed_opens >= 2; }, 5), 0);
   const auto h = source.health();
   EXPECT_EQ(h.last_error, "/dev/nonexistent: cannot open: No such file or directory");
@@ -745,7 +717,7 @@ TEST(V4l2Source, ARealCameraDeliversWhenThereIsOne) {
   o.open_timeout_s = 5;
   o.stall_after_s = 5;
   LiveSource source(o);
-  Reader reader(source);
+  SourceReader reader(source);
   WaitFor([&] { return reader.frames >= 5 || source.health().failed_opens >= 1; }, 15);
   reader.Stop();
   const auto h = source.health();

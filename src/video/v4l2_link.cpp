@@ -56,6 +56,15 @@ class SystemDevice final : public V4l2Device {
   }
 };
 
+// A capture buffer of ours (memory-mapped), as the buffer ioctls take it.
+v4l2_buffer MmapBuffer(std::uint32_t index) {
+  v4l2_buffer b{};
+  b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+  b.memory = V4L2_MEMORY_MMAP;
+  b.index = index;
+  return b;
+}
+
 }  // namespace
 
 std::unique_ptr<V4l2Device> SystemV4l2Device() { return std::make_unique<SystemDevice>(); }
@@ -144,10 +153,7 @@ void V4l2Link::Start(const V4l2LinkOptions& options) {
     throw InputError(fmt::format("{}: the driver gives {} capture buffer(s), 2 are needed", path_,
                                  request.count));
   for (std::uint32_t i = 0; i < request.count; ++i) {
-    v4l2_buffer buffer{};
-    buffer.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    buffer.memory = V4L2_MEMORY_MMAP;
-    buffer.index = i;
+    v4l2_buffer buffer = MmapBuffer(i);
     if (device_->Ioctl(fd_, VIDIOC_QUERYBUF, &buffer) < 0)
       Fail(fmt::format("VIDIOC_QUERYBUF of buffer {}", i), errno);
     void* address = device_->Mmap(fd_, buffer.length, buffer.m.offset);
@@ -155,10 +161,7 @@ void V4l2Link::Start(const V4l2LinkOptions& options) {
     mappings_.push_back({address, buffer.length});
   }
   for (std::uint32_t i = 0; i < request.count; ++i) {
-    v4l2_buffer buffer{};
-    buffer.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    buffer.memory = V4L2_MEMORY_MMAP;
-    buffer.index = i;
+    v4l2_buffer buffer = MmapBuffer(i);
     if (device_->Ioctl(fd_, VIDIOC_QBUF, &buffer) < 0)
       Fail(fmt::format("VIDIOC_QBUF of buffer {}", i), errno);
   }
@@ -239,10 +242,7 @@ bool V4l2Link::Read(std::int64_t) {
       }
     }
     // Back to the driver at once: the picture is ours now (copied or decoded).
-    v4l2_buffer back{};
-    back.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    back.memory = V4L2_MEMORY_MMAP;
-    back.index = buffer.index;
+    v4l2_buffer back = MmapBuffer(buffer.index);
     if (device_->Ioctl(fd_, VIDIOC_QBUF, &back) < 0) Fail("VIDIOC_QBUF", errno);
     if (!usable) {
       ++skipped_;
