@@ -121,6 +121,7 @@ struct FakeCamera {
   std::vector<bool> mapped;
   std::deque<std::uint32_t> queued;
   std::deque<Picture> pending;
+  TimeNs last_stamp_ns = 0;  // the monotonic stamp of the last picture pushed, ns (µs steps)
   int fed = 0;
   std::int64_t dequeued = 0;
 
@@ -138,6 +139,7 @@ struct FakeCamera {
     Picture p{std::move(data), flags, {}};
     p.stamp.tv_sec = static_cast<time_t>(mono / kNsPerSecond);
     p.stamp.tv_usec = static_cast<suseconds_t>((mono % kNsPerSecond) / 1000);
+    last_stamp_ns = mono / 1000 * 1000;
     pending.push_back(std::move(p));
     changed.notify_all();
   }
@@ -432,13 +434,23 @@ TEST(V4l2Link, MonotonicBufferStampsAreBroughtToUtc) {
   auto camera = std::make_shared<FakeCamera>();
   auto link = OpenLink(camera);
   for (int i = 0; i < 5; ++i) {
-    const TimeNs captured_utc = ClockNs(CLOCK_REALTIME);
     camera->Push(KnownPicture(i));
     // Dequeued later than captured: the stamp is the capture's, not now.
     std::this_thread::sleep_for(std::chrono::milliseconds(30));
     ASSERT_TRUE(link->Read(i));
     ASSERT_TRUE(link->StreamUtc());
-    EXPECT_LT(std::abs(ToSeconds(*link->StreamUtc() - captured_utc)), 0.005);
+    // The capture's monotonic stamp (to the µs the buffer holds) on the
+    // realtime clock; the offset is read robustly, however loaded the
+    // machine (a plain pair of reads can be preempted in between).
+    TimeNs captured_mono = 0;
+    {
+      const std::lock_guard lock(camera->mutex);
+      captured_mono = camera->last_stamp_ns;
+    }
+    const TimeNs captured_utc = captured_mono + detail::RealtimeMinusMonotonicNs();
+    EXPECT_LT(std::abs(ToSeconds(*link->StreamUtc() - captured_utc)), 0.001);
+    // ... and not the time of the read, 30 ms later.
+    EXPECT_GT(std::abs(ToSeconds(NowUtc() - *link->StreamUtc())), 0.025);
   }
   // A driver that copies stamps from elsewhere (or does not say) gives none.
   camera->clock_flag = V4L2_BUF_FLAG_TIMESTAMP_COPY;

@@ -10,6 +10,7 @@
 #include <cerrno>
 #include <chrono>
 #include <ctime>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <system_error>
@@ -66,6 +67,23 @@ v4l2_buffer MmapBuffer(std::uint32_t index) {
 }
 
 }  // namespace
+
+TimeNs RealtimeMinusMonotonicNs() {
+  // Two reads are not simultaneous: a thread preempted between them would
+  // be off by the preemption. The realtime read bracketed by two monotonic
+  // ones, the tightest of three tries, is off by half its bracket at most.
+  TimeNs best = 0, best_width = std::numeric_limits<TimeNs>::max();
+  for (int i = 0; i < 3; ++i) {
+    const TimeNs m1 = ClockNs(CLOCK_MONOTONIC);
+    const TimeNs r = ClockNs(CLOCK_REALTIME);
+    const TimeNs m2 = ClockNs(CLOCK_MONOTONIC);
+    if (m2 - m1 < best_width) {
+      best_width = m2 - m1;
+      best = r - (m1 + (m2 - m1) / 2);
+    }
+  }
+  return best;
+}
 
 std::unique_ptr<V4l2Device> SystemV4l2Device() { return std::make_unique<SystemDevice>(); }
 
@@ -234,9 +252,8 @@ bool V4l2Link::Read(std::int64_t) {
     if (usable) {
       if ((buffer.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC &&
           (buffer.timestamp.tv_sec != 0 || buffer.timestamp.tv_usec != 0)) {
-        const TimeNs offset = ClockNs(CLOCK_REALTIME) - ClockNs(CLOCK_MONOTONIC);
         utc_ = static_cast<TimeNs>(buffer.timestamp.tv_sec) * kNsPerSecond +
-               static_cast<TimeNs>(buffer.timestamp.tv_usec) * 1000 + offset;
+               static_cast<TimeNs>(buffer.timestamp.tv_usec) * 1000 + RealtimeMinusMonotonicNs();
       } else {
         utc_.reset();
       }

@@ -128,4 +128,8 @@ std::unique_ptr<PictureLink> OpenV4l2Link(const LiveSourceOptions& options,
 // A fourcc as its four characters ("MJPG"), for messages.
 std::string FourccText(std::uint32_t fourcc);
 
+// CLOCK_REALTIME − CLOCK_MONOTONIC now, ns: what brings a driver's
+// monotonic capture stamp to UTC. Robust to a preemption between the reads.
+TimeNs RealtimeMinusMonotonicNs();
+
 }  // namespace deptrack::video::detail
