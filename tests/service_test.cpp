@@ -607,11 +607,13 @@ void LoseACameraMidDeparture(bool rtsp) {
       nlohmann::json::parse(testing::ReadFile((folders[0] / "departure.json").string()));
   EXPECT_EQ(meta["end"], "tracks-ended") << meta.dump(2);
   EXPECT_GT(meta["states"]["smoothed"].get<int>(), 20) << meta.dump(2);
-  // The window runs to the writing, after the clip ended (each camera's
-  // stream then closed, once): the lost camera lost its stream once more.
+  // The window runs to the writing, after the clips ended (each camera's
+  // stream then closed; the RTSP server plays its file again to each new
+  // connection, so that one may close more than once): the lost camera
+  // lost its stream at least once more.
   const auto& health = meta["camera_health"];
   EXPECT_GE(health["faults"].get<int>(), 1) << health.dump(2);
-  EXPECT_EQ(health["cameras"][lost]["reconnects"].get<int>(),
+  EXPECT_GE(health["cameras"][lost]["reconnects"].get<int>(),
             health["cameras"][kept]["reconnects"].get<int>() + 1)
       << health.dump(2);
   // Both cameras' observations are in it, from before and after the outage.
