@@ -228,13 +228,9 @@ std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecor
     files::WriteFileAtomically(dir.File("configuration.toml"), o.configuration);
     names.emplace_back("configuration.toml");
   }
-  ordered_json side_json = nullptr;
-  if (o.side_camera || side) {
-    const SideBurst none{o.side_camera ? o.side_camera->name() : "side", 0, 0, {}};
-    side_json = WriteSideBurst(side ? *side : none, dir, base,
-                               o.side_camera ? o.side_camera->error() : "", names);
-    if (!side) side_json["trigger_utc"] = nullptr;
-  }
+  const ordered_json side_json =
+      side ? WriteSideBurst(*side, dir, base, o.side_camera ? o.side_camera->error() : "", names)
+           : ordered_json(nullptr);
   files::WriteFileAtomically(
       dir.File("departure.json"),
       Metadata(d, o, base, raw, dir.temp_path(), names, has_configuration, side_json));

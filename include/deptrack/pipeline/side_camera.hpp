@@ -104,7 +104,6 @@ class SideCamera {
   // come after the departure ended only when the departure was very short).
   bool WaitComplete(std::chrono::milliseconds timeout);
   const std::string& name() const { return options_.name; }
-  video::FrameSource& source() { return *source_; }
   std::string error() const;  // why the source ended early, or empty
   bool ended() const;         // its thread has ended (stopped, or the source failed)
 
