@@ -2,11 +2,41 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # Test-support library (fakes, synthetic scenes) shared by the test files.
+# Child processes and loopback ports (support/process.cpp) stand alone, so
+# the real-server harnesses below build without the library.
+add_library(deptrack_test_process STATIC ${CMAKE_CURRENT_SOURCE_DIR}/support/process.cpp)
+target_include_directories(deptrack_test_process PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_options(deptrack_test_process PRIVATE ${DEPTRACK_WARNINGS})
+target_link_libraries(deptrack_test_process PUBLIC Threads::Threads)
+
+# The real file servers the outbox's tests upload to (vsftpd for FTP and
+# FTPS, OpenSSH's sshd for SFTP), started on loopback by the tests.
+file(GLOB DEPTRACK_TEST_SERVERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/servers/*.cpp)
+list(FILTER DEPTRACK_TEST_SERVERS EXCLUDE REGEX ".*_test\\.cpp$")
+add_library(deptrack_test_servers STATIC ${DEPTRACK_TEST_SERVERS})
+target_include_directories(deptrack_test_servers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_options(deptrack_test_servers PRIVATE ${DEPTRACK_WARNINGS})
+target_link_libraries(deptrack_test_servers PUBLIC deptrack_test_process)
+
+# The power-cut layer: an LD_PRELOAD shim that records what each fsync made
+# durable, and the code that rebuilds a folder as a power cut would leave it.
+add_library(deptrack_powercut MODULE ${CMAKE_CURRENT_SOURCE_DIR}/powercut/shim.cpp)
+target_compile_options(deptrack_powercut PRIVATE ${DEPTRACK_WARNINGS})
+target_link_libraries(deptrack_powercut PRIVATE ${CMAKE_DL_LIBS})
+# Preloaded into processes of either build: never instrumented itself.
+target_compile_options(deptrack_powercut PRIVATE -fno-sanitize=all)
+target_link_options(deptrack_powercut PRIVATE -fno-sanitize=all)
+add_library(deptrack_powercut_image STATIC ${CMAKE_CURRENT_SOURCE_DIR}/powercut/image.cpp)
+target_include_directories(deptrack_powercut_image PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_options(deptrack_powercut_image PRIVATE ${DEPTRACK_WARNINGS})
+
 file(GLOB DEPTRACK_TEST_SUPPORT CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cpp)
+list(FILTER DEPTRACK_TEST_SUPPORT EXCLUDE REGEX ".*/support/process\\.cpp$")
 add_library(deptrack_test_support STATIC ${DEPTRACK_TEST_SUPPORT})
 target_include_directories(deptrack_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(deptrack_test_support PRIVATE ${DEPTRACK_WARNINGS})
-target_link_libraries(deptrack_test_support PUBLIC deptrack_lib GTest::gtest)
+target_link_libraries(deptrack_test_support PUBLIC deptrack_lib GTest::gtest deptrack_test_process
+                                                   deptrack_test_servers deptrack_powercut_image)
 
 # One test executable per component: tests/<component>_test.cpp.
 file(GLOB DEPTRACK_TEST_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
@@ -16,8 +46,9 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
   target_compile_options(${test_name} PRIVATE ${DEPTRACK_WARNINGS})
   target_link_libraries(${test_name} PRIVATE deptrack_test_support GTest::gtest_main GTest::gmock)
   target_compile_definitions(${test_name} PRIVATE DEPTRACK_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
-                                                  DEPTRACK_BINARY="$<TARGET_FILE:deptrack>")
-  add_dependencies(${test_name} deptrack)
+                                                  DEPTRACK_BINARY="$<TARGET_FILE:deptrack>"
+                                                  DEPTRACK_POWERCUT_SHIM="$<TARGET_FILE:deptrack_powercut>")
+  add_dependencies(${test_name} deptrack deptrack_powercut)
   gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endforeach()
 
@@ -34,3 +65,17 @@ target_compile_definitions(fuzz_regression_test PRIVATE DEPTRACK_FUZZ_DIR="${CMA
 # The V4L2 source's tests drive its capture logic (src/video/v4l2_link.hpp,
 # internal) over a fake device.
 target_include_directories(v4l2_source_test PRIVATE ${CMAKE_SOURCE_DIR}/src)
+
+# Self-tests of the harnesses above, without the library: the servers
+# against the curl command line, the power-cut layer against small writers.
+foreach(harness_test servers/file_servers_test powercut/powercut_test)
+  get_filename_component(test_name ${harness_test} NAME)
+  add_executable(${test_name} ${CMAKE_CURRENT_SOURCE_DIR}/${harness_test}.cpp)
+  target_compile_options(${test_name} PRIVATE ${DEPTRACK_WARNINGS})
+  target_link_libraries(${test_name} PRIVATE deptrack_test_servers deptrack_powercut_image
+                                             GTest::gtest_main)
+  target_compile_definitions(${test_name} PRIVATE
+                             DEPTRACK_POWERCUT_SHIM="$<TARGET_FILE:deptrack_powercut>")
+  add_dependencies(${test_name} deptrack_powercut)
+  gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endforeach()
