@@ -35,6 +35,10 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 # USB/CSI cameras (v4l2:///dev/videoN): libv4l2 also converts the formats
 # some drivers alone offer (Bayer, vendor-specific) to the ones we ask for.
 pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
+# The outbox: archives (libzip), its state (SQLite), uploads (libcurl).
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+find_package(SQLite3 REQUIRED)
+find_package(CURL REQUIRED)
 # The health endpoint: cpp-httplib serves, prometheus-cpp writes the text format.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(prometheus-cpp CONFIG REQUIRED)
@@ -87,7 +91,8 @@ target_link_libraries(deptrack_lib PUBLIC Eigen3::Eigen Ceres::ceres ${Geographi
                                           spdlog::spdlog fmt::fmt tomlplusplus::tomlplusplus
                                           ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBAV
                                           OpenSSL::Crypto nlohmann_json::nlohmann_json PkgConfig::SYSTEMD
-                                          PkgConfig::LIBV4L2)
+                                          PkgConfig::LIBV4L2 PkgConfig::LIBZIP SQLite::SQLite3
+                                          CURL::libcurl)
 target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS}
                                                       ${OpenCV_INCLUDE_DIRS}
                                                       ${READERWRITERQUEUE_INCLUDE_DIR})

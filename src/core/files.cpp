@@ -61,7 +61,7 @@ bool WriteAll(int fd, const char* data, std::size_t size) {
   return true;
 }
 
-bool SyncDirectory(const std::string& dir) {
+bool SyncDirectoryOk(const std::string& dir) {
   const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (fd < 0) return false;
   const bool ok = ::fsync(fd) == 0 || errno == EINVAL;  // some filesystems cannot sync folders
@@ -80,7 +80,7 @@ void RenameIntoPlace(const std::string& temp, const std::string& path, const cha
 }
 
 void SyncParentOf(const std::string& path) {
-  if (!SyncDirectory(ParentDirectory(path))) {
+  if (!SyncDirectoryOk(ParentDirectory(path))) {
     const std::string reason = Errno();
     throw InputError(fmt::format("{}: cannot sync its folder ({})", path, reason));
   }
@@ -249,7 +249,7 @@ std::string AtomicDirectory::File(std::string_view name) const {
 
 void AtomicDirectory::Commit() {
   if (committed_) return;
-  if (!SyncDirectory(temp_path_))
+  if (!SyncDirectoryOk(temp_path_))
     throw InputError(fmt::format("{}: cannot sync its files ({})", path_, Errno()));
   Step();
   std::error_code ec;
@@ -322,5 +322,20 @@ void EnsureWritableDirectory(const std::string& dir, std::string_view role) {
 }
 
 std::int64_t DurableWriteSteps() { return g_steps.load(); }
+
+void FaultStep() { Step(); }
+
+void SyncFile(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw InputError(path + ": cannot open to sync: " + Errno());
+  const bool ok = ::fsync(fd) == 0;
+  const std::string error = ok ? "" : Errno();
+  ::close(fd);
+  if (!ok) throw InputError(path + ": fsync failed: " + error);
+}
+
+void SyncDirectory(const std::string& dir) {
+  if (!SyncDirectoryOk(dir)) throw InputError(dir + ": cannot sync the folder: " + Errno());
+}
 
 }  // namespace deptrack::files

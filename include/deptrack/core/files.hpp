@@ -136,5 +136,14 @@ std::string ParentDirectory(const std::string& path);
 // written, written, synced, renamed, folder synced) raises SIGKILL, as a
 // power cut or kill -9 would. Returns the number of steps taken so far.
 std::int64_t DurableWriteSteps();
+// One step of that count, for durable writes made elsewhere (the outbox's
+// archives and uploads): SIGKILL when it is the N-th.
+void FaultStep();
+
+// fsync of a file's bytes, and of a folder's entries; InputError naming the
+// path on failure (a folder that cannot be synced on this file system
+// counts as synced).
+void SyncFile(const std::string& path);
+void SyncDirectory(const std::string& dir);
 
 }  // namespace deptrack::files
