@@ -11,10 +11,15 @@
 #include <chrono>
 #include <stdexcept>
 #include <thread>
+#include <utility>
 
 namespace deptrack::testing {
 
-ChildProcess::ChildProcess(std::vector<std::string> argv, const std::string& log_path) {
+ChildProcess::ChildProcess(std::vector<std::string> argv, const std::string& log_path)
+    : ChildProcess(std::move(argv), log_path, std::function<bool()>()) {}
+
+ChildProcess::ChildProcess(std::vector<std::string> argv, const std::string& log_path,
+                           const std::function<bool()>& in_child) {
   std::vector<char*> args;
   for (auto& a : argv) args.push_back(a.data());
   args.push_back(nullptr);
@@ -29,6 +34,7 @@ ChildProcess::ChildProcess(std::vector<std::string> argv, const std::string& log
     const int null = ::open("/dev/null", O_RDONLY);
     if (null >= 0) ::dup2(null, STDIN_FILENO);
     ::setpgid(0, 0);
+    if (in_child && !in_child()) ::_exit(126);
     ::execvp(args[0], args.data());
     ::_exit(127);
   }

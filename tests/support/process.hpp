@@ -4,6 +4,7 @@
 // to stop, continue or kill it. Destroying it kills and reaps it.
 #include <sys/types.h>
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -12,6 +13,12 @@ namespace deptrack::testing {
 class ChildProcess {
  public:
   ChildProcess(std::vector<std::string> argv, const std::string& log_path);
+  // As above, and runs `in_child` in the child, after its output went to the
+  // log and before the exec: set up namespaces, resource limits or signal
+  // dispositions there (system calls only, no allocation: the parent may have
+  // threads). When it returns false the child exits with status 126.
+  ChildProcess(std::vector<std::string> argv, const std::string& log_path,
+               const std::function<bool()>& in_child);
   ~ChildProcess();
   ChildProcess(const ChildProcess&) = delete;
   ChildProcess& operator=(const ChildProcess&) = delete;
