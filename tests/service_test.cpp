@@ -13,6 +13,7 @@
 #include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <zip.h>
 
 #include <algorithm>
 #include <atomic>
@@ -30,6 +31,7 @@
 #include "deptrack/core/hash.hpp"
 #include "deptrack/service/config.hpp"
 #include "deptrack/service/health.hpp"
+#include "servers/file_servers.hpp"
 #include "support/clip.hpp"
 #include "support/process.hpp"
 #include "support/support.hpp"
@@ -139,7 +141,7 @@ TEST(ServiceConfig, EveryBadConfigurationIsNamedAndExits78) {
     std::string t = good;
     return t.replace(at, from.size(), to);
   };
-  const std::vector<std::pair<std::string, std::string>> cases = {
+  std::vector<std::pair<std::string, std::string>> cases = {
       {good + "\n[servise]\n", "unknown table 'servise'"},
       {replace("status_interval_s", "status_intervall_s"), "unknown key 'status_intervall_s'"},
       {replace("site = \"site.toml\"\n", ""), "'site'"},
@@ -168,6 +170,18 @@ TEST(ServiceConfig, EveryBadConfigurationIsNamedAndExits78) {
               "480\nframe = 30\n",
        "unknown key 'frame'"},
   };
+  const std::string credentials =
+      inst.dir.Write("cred", "user = \"u\"\npassword = \"pw-Secret-3\"\n");
+  const std::string outbox = fmt::format("\n[outbox]\ncredentials = \"{}\"\n", credentials);
+  cases.insert(
+      cases.end(),
+      {{good + outbox + "url = \"scp://127.0.0.1/up/\"\n", "unknown scheme"},
+       {good + outbox + "url = \"ftp://127.0.0.1/up/\"\n", "allow_plain_ftp"},
+       {good + outbox + "url = \"sftp://127.0.0.1/up/\"\n", "host_key_sha256"},
+       {good + "\n[outbox]\nurl = \"ftps://127.0.0.1/up/\"\n", "'credentials'"},
+       {good + "\n[outbox]\nurl = \"ftps://127.0.0.1/up/\"\ncredentials = \"nope\"\n", "nope"},
+       {good + outbox + "url = \"ftps://127.0.0.1/up/\"\n", "chmod 600"}});
+  ::chmod(credentials.c_str(), 0644);
   for (const auto& [text, want] : cases) {
     inst.Write(text);
     const auto [rc, out] = Shell(Binary() + " run --check-config --config " + inst.Path());
@@ -222,7 +236,9 @@ nlohmann::ordered_json SampleStatus() {
     "latency_ms": {"p50": 12.5, "p99": 40.0, "samples": 300},
     "stages_running": 5, "stages_total": 5,
     "departures": {"today": 4, "total": 9, "last": null},
-    "outbox": {"kind": "folder", "backlog": 0}})");
+    "outbox": {"backlog": {"departures_pending": 3, "archives_ready": 1, "bytes_ready": 2048,
+                           "departures_failed": 0},
+               "uploaded": {"archives": 5, "departures": 50}}})");
 }
 
 TEST(HealthMetrics, PrometheusTextCarriesEveryCameraAndTheDepartures) {
@@ -241,7 +257,11 @@ TEST(HealthMetrics, PrometheusTextCarriesEveryCameraAndTheDepartures) {
            "deptrack_departures_today 4",
            "# TYPE deptrack_departures_total counter",
            "deptrack_departures_total 9",
-           "deptrack_outbox_backlog 0",
+           "deptrack_outbox_departures_pending 3",
+           "deptrack_outbox_archives_ready 1",
+           "deptrack_outbox_bytes_ready 2048",
+           "# TYPE deptrack_outbox_uploaded_archives_total counter",
+           "deptrack_outbox_uploaded_archives_total 5",
            "deptrack_stages_running 5",
            "deptrack_running 1",
            "deptrack_state_latency_seconds{quantile=\"0.99\"} 0.04",
@@ -698,9 +718,22 @@ TEST(Service, ADepartureThatEndedSurvivesASigkillAndTheRestartCountsIt) {
   Installation inst(Clip().cals, urls);
   // With a side camera: its burst of colour frames is part of the departure.
   const auto& image = Clip().cals[1].image;
-  inst.Write(inst.config + "\n[side_camera]\nurl = \"" + urls[2] +
-             "\"\nwidth = " + std::to_string(image.width) +
-             "\nheight = " + std::to_string(image.height) + "\nstall_after_s = 2.0\nevery = 2\n");
+  // And an outbox: every departure to a real FTPS server as it is written.
+  testing::FtpServerOptions ftp_options;
+  ftp_options.tls = true;
+  ftp_options.password = "ftp-Secret-71";
+  testing::VsftpdServer ftp(inst.dir.path().string(), ftp_options);
+  const std::string credentials =
+      inst.dir.Write("outbox.credentials", "user = \"deptrack\"\npassword = \"ftp-Secret-71\"\n");
+  ::chmod(credentials.c_str(), 0600);
+  inst.Write(
+      inst.config + "\n[side_camera]\nurl = \"" + urls[2] +
+      "\"\nwidth = " + std::to_string(image.width) + "\nheight = " + std::to_string(image.height) +
+      "\nstall_after_s = 2.0\nevery = 2\n" +
+      fmt::format(
+          "\n[outbox]\nurl = \"ftps://127.0.0.1:{}/\"\ncredentials = \"{}\"\nca_file = \"{}\"\n"
+          "batch_departures = 1\nmin_free_mib = 0\nbox = \"kokc1\"\n",
+          ftp.port(), credentials, ftp.ca_file()));
   const std::string log = (inst.dir.path() / "service.log").string();
   const std::string status = (inst.dir.path() / "data" / "status.json").string();
   const fs::path root = inst.dir.path() / "data" / "departures";
@@ -748,6 +781,38 @@ TEST(Service, ADepartureThatEndedSurvivesASigkillAndTheRestartCountsIt) {
   EXPECT_EQ(meta["camera_health"]["cameras"][2]["role"], "side");
   EXPECT_GT(meta["camera_health"]["cameras"][2]["frames"].get<int>(), 100);
   ASSERT_TRUE(WaitUntil([&] { return Status(status)["departures"]["today"] == 1; }, 5));
+  // The outbox zipped it and the server holds it, byte for byte.
+  ASSERT_TRUE(
+      WaitUntil([&] { return Status(status)["outbox"]["uploaded"]["departures"] == 1; }, 30))
+      << testing::ReadFile(status) << testing::ReadFile(log);
+  const auto zips = [&] {
+    std::vector<fs::path> z;
+    for (const auto& e : fs::directory_iterator(ftp.root()))
+      if (e.path().extension() == ".zip") z.push_back(e.path());
+    return z;
+  };
+  ASSERT_EQ(zips().size(), 1u);
+  {
+    int err = 0;
+    zip_t* za = zip_open(zips()[0].c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &err);
+    ASSERT_NE(za, nullptr);
+    int files = 0;
+    for (const auto& e : fs::directory_iterator(folder)) {
+      const std::string entry = folder.filename().string() + "/" + e.path().filename().string();
+      zip_stat_t st;
+      ASSERT_EQ(zip_stat(za, entry.c_str(), 0, &st), 0) << entry;
+      std::string data(st.size, '\0');
+      zip_file_t* f = zip_fopen(za, entry.c_str(), 0);
+      ASSERT_EQ(zip_fread(f, data.data(), st.size), static_cast<zip_int64_t>(st.size));
+      zip_fclose(f);
+      EXPECT_TRUE(data == testing::ReadFile(e.path().string())) << entry;
+      ++files;
+    }
+    EXPECT_GT(files, 30);  // the tracks and the side camera's 30 JPEGs
+    zip_discard(za);
+  }
+  EXPECT_EQ(testing::ReadFile(status).find("ftp-Secret-71"), std::string::npos);
+  EXPECT_EQ(testing::ReadFile(log).find("ftp-Secret-71"), std::string::npos);
   service->Kill();
   // Whatever it was doing, a SIGKILL leaves the ended departure whole.
   ExpectComplete(folder);
@@ -761,6 +826,10 @@ TEST(Service, ADepartureThatEndedSurvivesASigkillAndTheRestartCountsIt) {
       << testing::ReadFile(log + ".2");
   EXPECT_EQ(Status(status)["departures"]["today"], 1) << testing::ReadFile(status);
   EXPECT_EQ(DepartureFolders(root), std::vector<fs::path>{folder});
+  // The outbox remembers it sent that one: nothing goes twice.
+  ASSERT_TRUE(
+      WaitUntil([&] { return Status(status)["outbox"]["uploaded"]["departures"] == 1; }, 10));
+  EXPECT_EQ(zips().size(), 1u);
   service->Signal(SIGTERM);
   EXPECT_EQ(service->Wait(30), 0) << testing::ReadFile(log + ".2");
 }

@@ -13,6 +13,7 @@
 #include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
+#include "outbox/config.hpp"
 
 namespace deptrack::service {
 namespace {
@@ -121,11 +122,11 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
   }
   for (auto&& [key, node] : doc) {
     static const std::set<std::string, std::less<>> kTables = {
-        "service", "hours", "pipeline", "departure", "tracker", "camera", "side_camera"};
+        "service", "hours", "pipeline", "departure", "tracker", "camera", "side_camera", "outbox"};
     if (!kTables.count(key.str()))
       throw ConfigError(
           fmt::format("{}: unknown table '{}' (known: [service], [hours], [pipeline], [departure], "
-                      "[tracker], [[camera]], [side_camera])",
+                      "[tracker], [[camera]], [side_camera], [outbox])",
                       Where(path, key.source()), key.str()));
   }
   toml::table effective;
@@ -280,6 +281,11 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
       effective.insert("side_camera", std::move(echo));
     }
   }
+  if (const toml::table* t = SubTable(doc, "outbox", path)) {
+    toml::table echo;
+    c.outbox = outbox::ReadOutboxTable(*t, path, c.data_dir, echo);
+    effective.insert("outbox", std::move(echo));
+  }
   std::ostringstream out;
   out << toml::toml_formatter(effective) << "\n";
   c.effective = out.str();
@@ -299,6 +305,10 @@ ServiceSetup LoadServiceSetup(const std::string& path) {
     }
   };
   s.site = load("[service] site", [&] { return site::LoadSite(s.config.site); });
+  if (s.config.outbox)
+    s.outbox_credentials = load("[outbox] credentials", [&] {
+      return outbox::ReadCredentials(s.config.outbox->server.credentials_file);
+    });
   for (auto& cam : s.config.cameras) {
     camera::CameraCalibration cal = load(fmt::format("camera '{}' calibration", cam.source.name),
                                          [&] { return camera::LoadCalibration(cam.calibration); });

@@ -96,9 +96,19 @@ std::string PrometheusText(const ordered_json& status) {
     single("departures_total", "Departures recorded since the service started", MetricType::Counter,
            Number(*d, "total"));
   }
-  if (const auto o = status.find("outbox"); o != status.end() && o->is_object())
-    single("outbox_backlog", "Departures waiting in the outbox", MetricType::Gauge,
-           Number(*o, "backlog"));
+  if (const auto o = status.find("outbox"); o != status.end() && o->is_object()) {
+    if (const auto b = o->find("backlog"); b != o->end() && b->is_object()) {
+      single("outbox_departures_pending", "Departures recorded and not yet zipped",
+             MetricType::Gauge, Number(*b, "departures_pending"));
+      single("outbox_archives_ready", "Archives zipped and not yet confirmed on the server",
+             MetricType::Gauge, Number(*b, "archives_ready"));
+      single("outbox_bytes_ready", "Bytes of the archives waiting to be uploaded",
+             MetricType::Gauge, Number(*b, "bytes_ready"));
+    }
+    if (const auto u = o->find("uploaded"); u != o->end() && u->is_object())
+      single("outbox_uploaded_archives_total", "Archives confirmed on the server",
+             MetricType::Counter, Number(*u, "archives"));
+  }
   if (const auto l = status.find("latency_ms"); l != status.end() && l->is_object()) {
     MetricFamily f{"deptrack_state_latency_seconds",
                    "From a frame's arrival to the 3-D state it made, over the last 4096 states",

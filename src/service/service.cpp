@@ -152,7 +152,7 @@ ordered_json HealthSinceLast(Running& r) {
   return j;
 }
 
-std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally) {
+std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally, outbox::Outbox* out) {
   auto r = std::make_unique<Running>();
   std::vector<pipeline::CameraStream> streams;
   for (std::size_t i = 0; i < s.config.cameras.size(); ++i) {
@@ -191,8 +191,15 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally) {
   r->health_base.resize(r->links.size());
   r->dropped_base.assign(r->links.size(), 0);
   r->recorder = std::make_unique<pipeline::DepartureRecorder>(
-      std::move(ro), [&tally](const std::string& folder, const pipeline::DepartureSession&) {
+      std::move(ro), [&tally, out](const std::string& folder, const pipeline::DepartureSession&) {
         tally.Add(folder);
+        if (out == nullptr) return;
+        try {
+          out->Add(folder);
+        } catch (const std::exception& e) {
+          // The folder is on disk: the outbox's scan at the next start adds it.
+          spdlog::error("outbox: departure {} not recorded yet: {}", folder, e.what());
+        }
       });
   r->pipeline = std::make_unique<pipeline::Pipeline>(std::move(streams), s.config.pipeline,
                                                      r->recorder.get());
@@ -223,7 +230,8 @@ std::string Summary(const Running* r, Tally& t, bool in_hours) {
   return fmt::format("{}; {} departures today{}", cams, t.Today(), in_hours ? "" : " (closing)");
 }
 
-ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) {
+ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours,
+                    const outbox::Outbox* out) {
   ordered_json j;
   j["time_utc"] = FormatUtc(t.clock.Now(), TimeBase::kUnixEpoch);
   j["state"] = r ? "running" : (in_hours ? "starting" : "outside-hours");
@@ -279,9 +287,16 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours) 
         {"total", t.total},
         {"last", t.last_folder.empty() ? ordered_json(nullptr) : ordered_json(t.last_folder)}};
   }
-  // The folder outbox keeps every departure where it was written: nothing
-  // waits to be sent.
-  j["outbox"] = {{"kind", "folder"}, {"folder", s.config.data_dir + "/departures"}, {"backlog", 0}};
+  if (out != nullptr) {
+    try {
+      j["outbox"] = out->Status();
+    } catch (const std::exception& e) {
+      j["outbox"] = {{"error", e.what()}};
+    }
+  } else {
+    // Without [outbox] every departure stays where it was written.
+    j["outbox"] = {{"kind", "folder"}, {"folder", s.config.data_dir + "/departures"}};
+  }
   return j;
 }
 
@@ -342,6 +357,16 @@ int RunService(const std::string& config_path, const ServiceClock& clock) {
   const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
   Tally tally(clock);
   CountToday(tally, setup.config.data_dir + "/departures");
+  std::unique_ptr<outbox::Outbox> out;
+  if (setup.config.outbox) {
+    outbox::OutboxOptions o = *setup.config.outbox;
+    o.now = [clock] { return clock.Now(); };
+    out = std::make_unique<outbox::Outbox>(o, setup.outbox_credentials);
+    out->Scan();
+    out->Start();
+    spdlog::info("outbox: uploading to {} every {} departures", outbox::RedactUrl(o.server.url),
+                 o.batch_departures);
+  }
   if (clock.simulated())
     spdlog::warn("simulated clock: the operating hours and the day run from {} at {}x",
                  FormatUtc(clock.Now(), TimeBase::kUnixEpoch), clock.rate());
@@ -355,14 +380,14 @@ int RunService(const std::string& config_path, const ServiceClock& clock) {
     const bool in_hours = InOperatingHours(setup.config.hours, clock.Now());
     if (in_hours && !run) {
       spdlog::info("inside operating hours: starting the cameras");
-      run = Start(setup, tally);
+      run = Start(setup, tally, out.get());
     } else if (!in_hours && run) {
       spdlog::info("outside operating hours: stopping (the departure in progress is written)");
       Stop(run);
     }
 
     // Health, and the systemd protocol.
-    const auto status = Status(setup, run.get(), tally, in_hours);
+    const auto status = Status(setup, run.get(), tally, in_hours, out.get());
     if (http) http->Publish(status);
     try {
       files::WriteFileAtomically(setup.config.status_file, status.dump(2) + "\n");
@@ -394,8 +419,9 @@ int RunService(const std::string& config_path, const ServiceClock& clock) {
                    sig == SIGTERM ? "SIGTERM" : "SIGINT");
       sd_notify(0, "STOPPING=1");
       Stop(run);
+      if (out) out->Stop();  // an upload in progress is abandoned, and retried at the next start
       files::WriteFileAtomically(setup.config.status_file,
-                                 Status(setup, nullptr, tally, false).dump(2) + "\n");
+                                 Status(setup, nullptr, tally, false, out.get()).dump(2) + "\n");
       return 0;
     }
     if (sig == SIGHUP) {
@@ -408,6 +434,11 @@ int RunService(const std::string& config_path, const ServiceClock& clock) {
               fmt::format("{}: [service] http_address/http_port changed: that needs "
                           "a restart",
                           config_path));
+        if (next.config.outbox.has_value() != setup.config.outbox.has_value() ||
+            (next.config.outbox &&
+             (next.config.outbox->server.url != setup.config.outbox->server.url ||
+              next.config.outbox->dir != setup.config.outbox->dir)))
+          throw ConfigError(fmt::format("{}: [outbox] changed: that needs a restart", config_path));
         if (next.config.hours.time_zone != setup.config.hours.time_zone)
           throw ConfigError(
               fmt::format("{}: [hours] time_zone changed from \"{}\" to \"{}\": "

@@ -12,6 +12,8 @@
 //   [side_camera] (optional) name, url, width, height, the live source's
 //                timeouts, frames, frames_before, every, slack_frames,
 //                jpeg_quality, clock_offset_s
+//   [outbox]     (optional) url, credentials, ... (src/outbox/config.cpp;
+//                README "The outbox")
 //
 // Every key is checked when the file is loaded: unknown keys, wrong types
 // and values out of range are ConfigError naming the file, line, table and
@@ -25,6 +27,7 @@
 #include <vector>
 
 #include "deptrack/camera/calibration_file.hpp"
+#include "deptrack/outbox/outbox.hpp"
 #include "deptrack/pipeline/pipeline.hpp"
 #include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/site/site.hpp"
@@ -71,7 +74,8 @@ struct ServiceConfig {
   track::TrackerOptions tracker;
   std::vector<CameraConfig> cameras;
   std::optional<SideCameraConfig> side_camera;
-  std::string effective;  // every key's value in effect, as TOML
+  std::optional<outbox::OutboxOptions> outbox;  // [outbox]: none, departures stay in their folder
+  std::string effective;                        // every key's value in effect, as TOML
 };
 
 // Throws ConfigError (file:line:column: [table]: message) for anything
@@ -84,6 +88,7 @@ struct ServiceSetup {
   ServiceConfig config;
   site::Site site;
   std::vector<camera::CameraCalibration> calibrations;  // the cameras' order
+  outbox::Credentials outbox_credentials;               // with [outbox]: its credentials file
 };
 ServiceSetup LoadServiceSetup(const std::string& path);
 
