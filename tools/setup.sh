@@ -22,6 +22,10 @@ packages=(
   # the tests' RTSP camera: GStreamer's RTSP server through python3-gi
   python3-gi gir1.2-gstreamer-1.0 gir1.2-gst-rtsp-server-1.0
   gstreamer1.0-plugins-base gstreamer1.0-plugins-good gstreamer1.0-plugins-ugly
+  # the outbox's tests: real FTP/FTPS (vsftpd, its login checked by PAM's
+  # pam_userdb against a Berkeley DB that perl's DB_File writes) and SFTP
+  # (OpenSSH's sshd) servers, keys and certificates made by the tests
+  vsftpd openssh-server openssh-client openssl perl libpam-modules curl
   time
 )
 
