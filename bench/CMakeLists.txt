@@ -22,3 +22,11 @@ if(TARGET deptrack_test_support)
   target_compile_options(day_memory PRIVATE ${DEPTRACK_WARNINGS})
   target_link_libraries(day_memory PRIVATE deptrack_lib deptrack_test_support)
 endif()
+# The outbox's throughput, CPU and disk writes against real servers on
+# loopback, beside curl's own upload of the same archive (a program that
+# prints a table).
+if(TARGET deptrack_test_servers)
+  add_executable(outbox_throughput ${CMAKE_CURRENT_SOURCE_DIR}/outbox_throughput.cpp)
+  target_compile_options(outbox_throughput PRIVATE ${DEPTRACK_WARNINGS})
+  target_link_libraries(outbox_throughput PRIVATE deptrack_lib deptrack_test_servers)
+endif()

@@ -78,6 +78,10 @@ TEST(ServiceConfig, EveryShippedServiceConfigurationLoads) {
   }
   EXPECT_GE(n, 1);  // config/deptrack.toml
   const ServiceConfig c = LoadServiceConfig(testing::RepoPath("config/deptrack.toml"));
+  ASSERT_TRUE(c.outbox.has_value());
+  EXPECT_EQ(c.outbox->server.scheme, outbox::Scheme::kFtps);
+  EXPECT_EQ(c.outbox->batch_departures, 10);
+  EXPECT_EQ(c.outbox->quota_bytes, 20000ll << 20);
   EXPECT_EQ(c.hours.time_zone, "America/Chicago");
   EXPECT_EQ(c.hours.start_min, 6 * 60);
   EXPECT_EQ(c.hours.end_min, 21 * 60 + 30);
