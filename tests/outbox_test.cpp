@@ -486,6 +486,38 @@ TEST_P(OutboxServer, AFrozenServerCostsOneAttemptItsDeadlineThenItGoesOn) {
   ExpectServerHoldsEachOnce(rig.root(), rig.box.recorded);
 }
 
+TEST_P(OutboxServer, StoppingAbandonsAnUploadInProgressAtOnce) {
+  Rig rig(GetParam());
+  rig.box.options.batch_departures = 1;
+  rig.box.options.server.max_send_bytes_per_s = 1 << 20;  // 4.5 MiB: 4 s
+  rig.box.Record(1, 0, 3u << 20);
+  {
+    Outbox out(rig.box.options, rig.box.credentials);
+    out.Scan();
+    out.Start();  // the service's worker
+    for (int i = 0; i < 4000 && rig.PartBytes() < (1 << 19); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    const auto t0 = std::chrono::steady_clock::now();
+    out.Stop();
+    const double took =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_LT(took, 2.5);
+    const auto a = out.Archives();
+    ASSERT_EQ(a.size(), 1u);
+    EXPECT_EQ(a[0].state, "ready");
+    EXPECT_NE(a[0].last_error.find("abandoned"), std::string::npos) << a[0].last_error;
+  }
+  // The next start goes on with it.
+  Outbox out(rig.box.options, rig.box.credentials);
+  out.Start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  for (int i = 0; i < 300 && out.Archives()[0].state != "confirmed"; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  out.Stop();
+  EXPECT_EQ(out.Archives()[0].state, "confirmed") << out.Archives()[0].last_error;
+  ExpectServerHoldsEachOnce(rig.root(), rig.box.recorded);
+}
+
 TEST_P(OutboxServer, ServerKilledMidUploadThenRestarted) {
   Rig rig(GetParam());
   rig.box.options.batch_departures = 1;

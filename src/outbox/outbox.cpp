@@ -579,6 +579,7 @@ struct Outbox::Impl {
   void UpdateDiskState() {
     const auto used = UsedBytes();
     const auto free = FreeBytes();
+    const std::string was = disk_state;
     disk_state = "ok";
     disk_message.clear();
     if (o.quota_bytes > 0 && used > o.quota_bytes) {
@@ -598,7 +599,10 @@ struct Outbox::Impl {
           fmt::format("{} MiB held, {:.0f} % of the quota", used >> 20,
                       100.0 * static_cast<double>(used) / static_cast<double>(o.quota_bytes));
     }
-    if (disk_state != "ok") spdlog::warn("outbox: disk {}: {}", disk_state, disk_message);
+    // Logged when it changes (the status always has it).
+    if (disk_state != was && disk_state != "ok")
+      spdlog::warn("outbox: disk {}: {}", disk_state, disk_message);
+    if (disk_state != was && disk_state == "ok") spdlog::info("outbox: disk ok again");
   }
 
   bool FlushRequested() {
@@ -658,10 +662,19 @@ void Outbox::Add(const std::string& folder) {
 
 int Outbox::Scan() {
   std::set<std::string> known;
+  std::vector<std::string> deleted;
   {
     std::lock_guard lock(impl_->db_mutex);
-    Stmt s(impl_->db, "SELECT name FROM departures");
-    while (s.Step()) known.insert(s.Text(0));
+    Stmt s(impl_->db, "SELECT name, state, folder FROM departures");
+    while (s.Step()) {
+      known.insert(s.Text(0));
+      if (s.Text(1) == "deleted") deleted.push_back(s.Text(2));
+    }
+  }
+  // A deletion a power cut undid (uploaded, confirmed, room needed): again.
+  for (const auto& folder : deleted) {
+    std::error_code ec;
+    if (fs::exists(folder, ec)) fs::remove_all(folder, ec);
   }
   int added = 0;
   std::error_code ec;
@@ -686,6 +699,7 @@ int Outbox::Step(bool force) { return impl_->Step(force); }
 void Outbox::Start() {
   if (impl_->worker.joinable()) return;
   impl_->stop = false;
+  impl_->uploader->Resume();
   impl_->worker = std::thread([this] { impl_->Run(); });
 }
 

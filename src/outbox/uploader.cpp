@@ -325,6 +325,7 @@ Uploader::~Uploader() {
 }
 
 void Uploader::Cancel() { impl_->cancel = true; }
+void Uploader::Resume() { impl_->cancel = false; }
 
 UploadResult Uploader::Upload(const std::string& local, const std::string& name,
                               const std::string& sha256, std::int64_t bytes) {

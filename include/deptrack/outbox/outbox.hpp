@@ -120,7 +120,8 @@ struct UploadResult {
 };
 
 // Talks to the server (libcurl). Cancel() abandons an attempt in progress
-// from another thread: it returns within a second.
+// from another thread (it returns within a second) and refuses new ones
+// until Resume().
 class Uploader {
  public:
   Uploader(ServerOptions server, Credentials credentials);
@@ -132,6 +133,7 @@ class Uploader {
   UploadResult Upload(const std::string& local, const std::string& name, const std::string& sha256,
                       std::int64_t bytes);
   void Cancel();
+  void Resume();
 
  private:
   struct Impl;
@@ -180,7 +182,9 @@ class Outbox {
   // is ready and due (`force`: ignoring backoff), make room. Returns the
   // number of archives confirmed.
   int Step(bool force);
-  // The worker thread: Step() whenever something is due, until Stop().
+  // The worker thread: Step() whenever something is due, until Stop(),
+  // which abandons an upload in progress (retried at the next Start or
+  // Step) and returns within about a second.
   void Start();
   void Stop();
   void Wake();
