@@ -49,7 +49,13 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
                                                   DEPTRACK_BINARY="$<TARGET_FILE:deptrack>"
                                                   DEPTRACK_POWERCUT_SHIM="$<TARGET_FILE:deptrack_powercut>")
   add_dependencies(${test_name} deptrack deptrack_powercut)
-  gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # The outbox's crash tests start deptrack a hundred times (slower under
+  # ASan on a loaded machine): a wider bound, still a bound.
+  set(test_timeout 300)
+  if(test_name STREQUAL "outbox_test")
+    set(test_timeout 900)
+  endif()
+  gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${test_timeout})
 endforeach()
 
 # The health endpoint's tests ask it over HTTP with cpp-httplib's client.

@@ -136,6 +136,25 @@ std::map<std::string, std::string> FolderContents(const std::string& dir) {
   return out;
 }
 
+// The FTPS server most fault tests use, with the box's password.
+deptrack::testing::FtpServerOptions Ftps() {
+  deptrack::testing::FtpServerOptions o;
+  o.tls = true;
+  o.password = kPassword;
+  return o;
+}
+
+// A deptrack command's exit code and output (stdout and stderr).
+std::pair<int, std::string> Deptrack(const std::string& args) {
+  const std::string cmd = std::string(DEPTRACK_BINARY) + " " + args + " 2>&1";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[512];
+  while (std::fgets(buf, sizeof buf, p)) out += buf;
+  const int status = ::pclose(p);
+  return {WEXITSTATUS(status), out};
+}
+
 // A box: departures/, outbox/, a credentials file, and options for one of
 // the servers.
 struct Box {
@@ -285,14 +304,7 @@ TEST(OutboxOptions, BadConfigurationExitsWith78NamingTheKey) {
   TempDir dir;
   const auto run = [&](const std::string& body) {
     const std::string cfg = dir.Write("o.toml", "[outbox]\n" + body);
-    const std::string cmd =
-        std::string(DEPTRACK_BINARY) + " outbox status --config " + cfg + " 2>&1";
-    FILE* p = ::popen(cmd.c_str(), "r");
-    std::string out;
-    char buf[512];
-    while (std::fgets(buf, sizeof buf, p)) out += buf;
-    const int status = ::pclose(p);
-    return std::pair{WEXITSTATUS(status), out};
+    return Deptrack("outbox status --config " + cfg);
   };
   const std::string base =
       fmt::format("departures = \"{}\"\ndir = \"{}\"\ncredentials = \"{}/c\"\n",
@@ -309,15 +321,7 @@ TEST(OutboxOptions, BadConfigurationExitsWith78NamingTheKey) {
   EXPECT_NE(out.find("bogus"), std::string::npos) << out;
   // flush needs the credentials: missing, then open to others.
   const std::string cfg = dir.Write("f.toml", "[outbox]\nurl = \"ftps://127.0.0.1:1/\"\n" + base);
-  const auto flush = [&] {
-    const std::string cmd =
-        std::string(DEPTRACK_BINARY) + " outbox flush --config " + cfg + " 2>&1";
-    FILE* p = ::popen(cmd.c_str(), "r");
-    std::string o;
-    char buf[512];
-    while (std::fgets(buf, sizeof buf, p)) o += buf;
-    return std::pair{WEXITSTATUS(::pclose(p)), o};
-  };
+  const auto flush = [&] { return Deptrack("outbox flush --config " + cfg); };
   std::tie(rc, out) = flush();
   EXPECT_EQ(rc, 78) << out;
   EXPECT_NE(out.find("credentials file"), std::string::npos) << out;
@@ -566,9 +570,7 @@ INSTANTIATE_TEST_SUITE_P(Servers, OutboxServer,
 TEST(OutboxFaults, ARefusedLoginKeepsEverythingAndNeverShowsThePassword) {
   LogCapture log;
   TempDir work;
-  deptrack::testing::FtpServerOptions o;
-  o.tls = true;
-  o.password = kPassword;
+  auto o = Ftps();
   o.refuse_login = true;
   deptrack::testing::VsftpdServer server(work.path().string(), o);
   Box box;
@@ -588,9 +590,7 @@ TEST(OutboxFaults, ARefusedLoginKeepsEverythingAndNeverShowsThePassword) {
 
 TEST(OutboxFaults, AServerOutOfDiskFailsTheAttemptNotTheArchive) {
   TempDir work;
-  deptrack::testing::FtpServerOptions o;
-  o.tls = true;
-  o.password = kPassword;
+  auto o = Ftps();
   o.max_file_bytes = 200000;
   auto server = std::make_unique<deptrack::testing::VsftpdServer>(work.path().string(), o);
   Box box;
@@ -617,9 +617,7 @@ TEST(OutboxFaults, AServerOutOfDiskFailsTheAttemptNotTheArchive) {
 
 TEST(OutboxFaults, ADayLongOutageOnlyDelays) {
   TempDir work;
-  deptrack::testing::FtpServerOptions o;
-  o.tls = true;
-  o.password = kPassword;
+  auto o = Ftps();
   deptrack::testing::VsftpdServer server(work.path().string(), o);
   server.Kill();  // the uplink is down from the start
   Box box;
@@ -693,9 +691,7 @@ int RunFlush(const Box& box, const std::string& config, const std::vector<std::s
 
 TEST(OutboxFaults, KilledAtAHundredRandomPointsLosesNothingAndSendsNothingTwice) {
   TempDir work;
-  deptrack::testing::FtpServerOptions o;
-  o.tls = true;
-  o.password = kPassword;
+  auto o = Ftps();
   deptrack::testing::VsftpdServer server(work.path().string(), o);
   Box box;
   box.UseFtp(server, true);
@@ -721,9 +717,7 @@ TEST(OutboxFaults, KilledAtAHundredRandomPointsLosesNothingAndSendsNothingTwice)
 
 TEST(OutboxFaults, APowerCutAtRandomMomentsKeepsWhatFsyncPromised) {
   TempDir work;
-  deptrack::testing::FtpServerOptions o;
-  o.tls = true;
-  o.password = kPassword;
+  auto o = Ftps();
   deptrack::testing::VsftpdServer server(work.path().string(), o);
   Box box;
   box.UseFtp(server, true);
@@ -775,9 +769,7 @@ TEST(OutboxFaults, APowerCutAtRandomMomentsKeepsWhatFsyncPromised) {
 
 TEST(OutboxFaults, AFullLocalDiskFailsTheFlushClearlyAndLosesNothing) {
   TempDir work;
-  deptrack::testing::FtpServerOptions o;
-  o.tls = true;
-  o.password = kPassword;
+  auto o = Ftps();
   deptrack::testing::VsftpdServer server(work.path().string(), o);
   Box box;
   box.UseFtp(server, true);

@@ -1,7 +1,6 @@
 #include "outbox/archive.hpp"
 
 #include <fmt/format.h>
-#include <openssl/evp.h>
 #include <zip.h>
 
 #include <algorithm>
@@ -56,21 +55,15 @@ std::string CheckAgainstRecord(const std::string& folder,
 std::string EntryHash(zip_t* za, const std::string& entry) {
   zip_file_t* zf = zip_fopen(za, entry.c_str(), 0);
   if (zf == nullptr) throw InputError(fmt::format("{}: cannot read back: {}", entry, ZipError(za)));
-  std::unique_ptr<EVP_MD_CTX, decltype(&EVP_MD_CTX_free)> ctx(EVP_MD_CTX_new(), EVP_MD_CTX_free);
-  EVP_DigestInit_ex(ctx.get(), EVP_sha256(), nullptr);
+  hash::Sha256 digest;
   std::vector<char> buf(1 << 16);
   zip_int64_t n = 0;
   while ((n = zip_fread(zf, buf.data(), buf.size())) > 0)
-    EVP_DigestUpdate(ctx.get(), buf.data(), static_cast<std::size_t>(n));
+    digest.Update(buf.data(), static_cast<std::size_t>(n));
   const std::string error = n < 0 ? zip_file_strerror(zf) : "";
   zip_fclose(zf);
   if (n < 0) throw InputError(fmt::format("{}: read back failed: {}", entry, error));
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int len = 0;
-  EVP_DigestFinal_ex(ctx.get(), md, &len);
-  std::string hex;
-  for (unsigned int i = 0; i < len; ++i) hex += fmt::format("{:02x}", md[i]);
-  return hex;
+  return digest.Hex();
 }
 
 }  // namespace

@@ -3,7 +3,6 @@
 
 #include <curl/curl.h>
 #include <fmt/format.h>
-#include <openssl/evp.h>
 
 #include <chrono>
 #include <cstdio>
@@ -84,7 +83,7 @@ size_t WriteString(char* data, size_t size, size_t count, void* user) {
 }
 
 size_t WriteHash(char* data, size_t size, size_t count, void* user) {
-  EVP_DigestUpdate(static_cast<EVP_MD_CTX*>(user), data, size * count);
+  static_cast<hash::Sha256*>(user)->Update(data, size * count);
   return size * count;
 }
 
@@ -252,19 +251,13 @@ struct Uploader::Impl {
 
   // The remote file's SHA-256, streamed.
   std::string RemoteHash(const std::string& name) {
-    std::unique_ptr<EVP_MD_CTX, decltype(&EVP_MD_CTX_free)> ctx(EVP_MD_CTX_new(), EVP_MD_CTX_free);
-    EVP_DigestInit_ex(ctx.get(), EVP_sha256(), nullptr);
+    hash::Sha256 digest;
     Prepare(FileUrl(name));
     curl_easy_setopt(curl, CURLOPT_WRITEFUNCTION, &WriteHash);
-    curl_easy_setopt(curl, CURLOPT_WRITEDATA, ctx.get());
+    curl_easy_setopt(curl, CURLOPT_WRITEDATA, &digest);
     const CURLcode rc = curl_easy_perform(curl);
     if (rc != CURLE_OK) throw InputError(Describe(rc, "reading back " + name));
-    unsigned char md[EVP_MAX_MD_SIZE];
-    unsigned int len = 0;
-    EVP_DigestFinal_ex(ctx.get(), md, &len);
-    std::string hex;
-    for (unsigned int i = 0; i < len; ++i) hex += fmt::format("{:02x}", md[i]);
-    return hex;
+    return digest.Hex();
   }
 
   std::string Get(const std::string& name) {
