@@ -37,6 +37,8 @@ using deptrack::testing::ReadFile;
 using deptrack::testing::TempDir;
 
 constexpr const char* kPassword = "Pw-9f3kQz7-never-in-logs";
+// The server's folder the box uploads to (made by the first upload).
+constexpr const char* kFolder = "incoming/deptrack";
 
 std::string RandomBytes(std::size_t n, unsigned seed) {
   std::mt19937 rng(seed);
@@ -180,7 +182,8 @@ struct Box {
     options.server.credentials_file = credentials_file;
   }
   void UseFtp(const deptrack::testing::VsftpdServer& s, bool tls) {
-    options.server.url = tls ? "ftps://127.0.0.1:" + std::to_string(s.port()) + "/" : s.url();
+    options.server.url =
+        (tls ? "ftps://127.0.0.1:" + std::to_string(s.port()) + "/" : s.url()) + kFolder + "/";
     options.server.scheme = tls ? Scheme::kFtps : Scheme::kFtp;
     options.server.allow_plain_ftp = !tls;
     if (tls) options.server.ca_file = s.ca_file();
@@ -189,7 +192,7 @@ struct Box {
     WriteCredentials(fmt::format("user = \"deptrack\"\npassword = \"{}\"\n", kPassword));
   }
   void UseSftp(const deptrack::testing::SshdServer& s) {
-    options.server.url = s.url();
+    options.server.url = s.url() + kFolder + "/";
     options.server.scheme = Scheme::kSftp;
     options.server.host_key_sha256 = s.host_key_sha256();
     credentials.user = s.user();
@@ -403,7 +406,7 @@ struct Rig {
       box.UseFtp(*ftp, o.tls);
     }
   }
-  std::string root() const { return sshd ? sshd->root() : ftp->root(); }
+  std::string root() const { return (sshd ? sshd->root() : ftp->root()) + "/" + kFolder; }
   void Stop() { sshd ? sshd->Stop() : ftp->Stop(); }
   void Continue() { sshd ? sshd->Continue() : ftp->Continue(); }
   void Kill() { sshd ? sshd->Kill() : ftp->Kill(); }
@@ -433,7 +436,7 @@ TEST_P(OutboxServer, UploadsEveryDepartureOnceAndConfirmsIt) {
   {
     Outbox out(rig.box.options, rig.box.credentials);
     out.Scan();
-    EXPECT_EQ(out.Step(false), 2);  // two full batches
+    EXPECT_EQ(out.Step(false), 2) << out.Status().dump(2);  // two full batches
     EXPECT_EQ(out.Step(true), 1);   // flush: the last departure alone
     EXPECT_EQ(out.Step(true), 0);   // nothing more
     for (const auto& a : out.Archives()) {
@@ -612,7 +615,7 @@ TEST(OutboxFaults, AServerOutOfDiskFailsTheAttemptNotTheArchive) {
   box.UseFtp(roomy, true);
   Outbox out(box.options, box.credentials);
   EXPECT_EQ(out.Step(true), 1) << out.Status().dump(2);
-  ExpectServerHoldsEachOnce(roomy.root(), box.recorded);
+  ExpectServerHoldsEachOnce(roomy.root() + "/" + kFolder, box.recorded);
 }
 
 TEST(OutboxFaults, ADayLongOutageOnlyDelays) {
@@ -646,7 +649,7 @@ TEST(OutboxFaults, ADayLongOutageOnlyDelays) {
   server.Start();
   now += 15 * 60 * kNsPerSecond;  // past any backoff
   EXPECT_EQ(out.Step(false), 16) << out.Status().dump(2);
-  ExpectServerHoldsEachOnce(server.root(), box.recorded);
+  ExpectServerHoldsEachOnce(server.root() + "/" + kFolder, box.recorded);
 }
 
 TEST(OutboxFaults, OverQuotaTheSideJpegsGoFirstAndTrackDataStay) {
@@ -711,7 +714,7 @@ TEST(OutboxFaults, KilledAtAHundredRandomPointsLosesNothingAndSendsNothingTwice)
   int status = -1;
   for (int i = 0; i < 5 && status != 0; ++i) status = RunFlush(box, config, {}, log);
   EXPECT_EQ(status, 0) << ReadFile(log);
-  ExpectServerHoldsEachOnce(server.root(), box.recorded);
+  ExpectServerHoldsEachOnce(server.root() + "/" + kFolder, box.recorded);
   EXPECT_EQ(ReadFile(log).find(kPassword), std::string::npos);
 }
 
@@ -764,7 +767,7 @@ TEST(OutboxFaults, APowerCutAtRandomMomentsKeepsWhatFsyncPromised) {
   int status = -1;
   for (int i = 0; i < 5 && status != 0; ++i) status = RunFlush(box, config, {}, log);
   EXPECT_EQ(status, 0) << ReadFile(log);
-  ExpectServerHoldsEachOnce(server.root(), box.recorded);
+  ExpectServerHoldsEachOnce(server.root() + "/" + kFolder, box.recorded);
 }
 
 TEST(OutboxFaults, AFullLocalDiskFailsTheFlushClearlyAndLosesNothing) {
@@ -787,7 +790,7 @@ TEST(OutboxFaults, AFullLocalDiskFailsTheFlushClearlyAndLosesNothing) {
   for (const auto& [name, files] : box.recorded)
     EXPECT_EQ(FolderContents(box.departures + "/" + name), files) << name;
   EXPECT_EQ(RunFlush(box, config, {}, log), 0) << ReadFile(log);
-  ExpectServerHoldsEachOnce(server.root(), box.recorded);
+  ExpectServerHoldsEachOnce(server.root() + "/" + kFolder, box.recorded);
 }
 
 }  // namespace

@@ -140,6 +140,9 @@ struct Uploader::Impl {
     curl_easy_setopt(curl, CURLOPT_NOPROGRESS, 0L);
     curl_easy_setopt(curl, CURLOPT_XFERINFOFUNCTION, &Impl::Progress);
     curl_easy_setopt(curl, CURLOPT_XFERINFODATA, this);
+    // The server's folder is made when it is not there (FTP and SFTP).
+    curl_easy_setopt(curl, CURLOPT_FTP_CREATE_MISSING_DIRS,
+                     static_cast<long>(CURLFTP_CREATE_DIR_RETRY));
     if (s.scheme == Scheme::kSftp) {
       long auth = 0;
       if (!c.private_key.empty()) {
@@ -168,8 +171,6 @@ struct Uploader::Impl {
                          static_cast<long>(CURL_SSLVERSION_TLSv1_2) | max_version);
         if (!s.ca_file.empty()) curl_easy_setopt(curl, CURLOPT_CAINFO, s.ca_file.c_str());
       }
-      curl_easy_setopt(curl, CURLOPT_FTP_CREATE_MISSING_DIRS,
-                       static_cast<long>(CURLFTP_CREATE_DIR_RETRY));
       curl_easy_setopt(curl, CURLOPT_FTP_RESPONSE_TIMEOUT,
                        static_cast<long>(std::max(1.0, s.low_speed_time_s)));
     }
@@ -198,6 +199,7 @@ struct Uploader::Impl {
     curl_easy_setopt(curl, CURLOPT_NOBODY, 1L);
     curl_easy_setopt(curl, CURLOPT_FILETIME, 1L);
     const CURLcode rc = curl_easy_perform(curl);
+    NoteEntryPath();
     if (rc == CURLE_REMOTE_FILE_NOT_FOUND || rc == CURLE_FTP_COULDNT_RETR_FILE) return std::nullopt;
     if (rc != CURLE_OK) throw InputError(Describe(rc, "asking the size of " + name));
     curl_off_t size = -1;
@@ -226,14 +228,29 @@ struct Uploader::Impl {
     return true;
   }
 
+  // FTP: the folder the server put the login in (its PWD), once known.
+  // libcurl sends the commands before it changes folder, in whatever folder
+  // a reused connection is in: their paths are made absolute from this.
+  std::string entry_path;
+  void NoteEntryPath() {
+    if (s.scheme == Scheme::kSftp || !entry_path.empty()) return;
+    const char* p = nullptr;
+    if (curl_easy_getinfo(curl, CURLINFO_FTP_ENTRY_PATH, &p) == CURLE_OK && p != nullptr && *p)
+      entry_path = p;
+  }
+  std::string Remote(const std::string& name) const {
+    if (s.scheme == Scheme::kSftp || entry_path.empty()) return folder + name;
+    return entry_path + (entry_path.back() == '/' ? "" : "/") + folder + name;
+  }
+
   std::vector<std::string> RenameCommands(const std::string& from, const std::string& to) const {
     if (s.scheme == Scheme::kSftp)
-      return {fmt::format("rename \"{}{}\" \"{}{}\"", folder, from, folder, to)};
-    return {fmt::format("RNFR {}{}", folder, from), fmt::format("RNTO {}{}", folder, to)};
+      return {fmt::format("rename \"{}\" \"{}\"", Remote(from), Remote(to))};
+    return {"RNFR " + Remote(from), "RNTO " + Remote(to)};
   }
   std::string DeleteCommand(const std::string& name) const {
-    if (s.scheme == Scheme::kSftp) return fmt::format("rm \"{}{}\"", folder, name);
-    return fmt::format("DELE {}{}", folder, name);
+    if (s.scheme == Scheme::kSftp) return fmt::format("rm \"{}\"", Remote(name));
+    return "DELE " + Remote(name);
   }
 
   void Put(const std::string& name, Body& body) {
