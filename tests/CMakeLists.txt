@@ -51,11 +51,14 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
   add_dependencies(${test_name} deptrack deptrack_powercut)
   # The outbox's crash tests start deptrack a hundred times (slower under
   # ASan on a loaded machine): a wider bound, still a bound.
-  set(test_timeout 300)
   if(test_name STREQUAL "outbox_test")
-    set(test_timeout 900)
+    # lsan_outbox.supp: libcurl's leak of an SFTP connection it tears down
+    # after an abandoned transfer (named there).
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900
+      ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_outbox.supp")
+  else()
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
   endif()
-  gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${test_timeout})
 endforeach()
 
 # The health endpoint's tests ask it over HTTP with cpp-httplib's client.

@@ -437,8 +437,8 @@ TEST_P(OutboxServer, UploadsEveryDepartureOnceAndConfirmsIt) {
     Outbox out(rig.box.options, rig.box.credentials);
     out.Scan();
     EXPECT_EQ(out.Step(false), 2) << out.Status().dump(2);  // two full batches
-    EXPECT_EQ(out.Step(true), 1);   // flush: the last departure alone
-    EXPECT_EQ(out.Step(true), 0);   // nothing more
+    EXPECT_EQ(out.Step(true), 1);                           // flush: the last departure alone
+    EXPECT_EQ(out.Step(true), 0);                           // nothing more
     for (const auto& a : out.Archives()) {
       EXPECT_EQ(a.state, "confirmed") << a.name << ": " << a.last_error;
       EXPECT_FALSE(
@@ -685,6 +685,11 @@ int RunFlush(const Box& box, const std::string& config, const std::vector<std::s
              const std::string& log) {
   std::vector<std::string> argv = {"/usr/bin/env"};
   for (const auto& e : env) argv.push_back(e);
+  // Under ASan a preloaded library may come before its runtime (the
+  // power-cut layer): allowed, the shim itself is not instrumented.
+  if (!env.empty())
+    if (const char* asan = std::getenv("ASAN_OPTIONS"))
+      argv.push_back(std::string("ASAN_OPTIONS=") + asan + ":verify_asan_link_order=0");
   for (const char* a : {DEPTRACK_BINARY, "outbox", "flush", "--config"}) argv.push_back(a);
   argv.push_back(config);
   (void)box;
@@ -779,14 +784,15 @@ TEST(OutboxFaults, AFullLocalDiskFailsTheFlushClearlyAndLosesNothing) {
   const std::string config = box.ConfigFile();
   for (int i = 1; i <= 3; ++i) box.Record(i, 3, 100000);
   const std::string log = (work.path() / "flush.log").string();
-  // Writes past 64 KiB fail with EFBIG (SIGXFSZ ignored), as on a full disk.
+  // Writes past 300 KiB fail with EFBIG (SIGXFSZ ignored), as on a full
+  // disk: room for the state, not for the archive (about 700 kB).
   ChildProcess full({"/bin/sh", "-c",
-                     std::string("trap '' XFSZ; ulimit -f 64; exec ") + DEPTRACK_BINARY +
+                     std::string("trap '' XFSZ; ulimit -f 300; exec ") + DEPTRACK_BINARY +
                          " outbox flush --config " + config},
                     log);
   const int status = full.Wait(120);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) != 0) << status;
-  EXPECT_NE(ReadFile(log).find("archive"), std::string::npos) << ReadFile(log);
+  EXPECT_NE(ReadFile(log).find("writing the archive failed"), std::string::npos) << ReadFile(log);
   for (const auto& [name, files] : box.recorded)
     EXPECT_EQ(FolderContents(box.departures + "/" + name), files) << name;
   EXPECT_EQ(RunFlush(box, config, {}, log), 0) << ReadFile(log);

@@ -208,6 +208,12 @@ struct Outbox::Impl {
   std::string disk_state = "ok";
   std::string disk_message;
 
+  // Also when Open() threw half way (the constructor's failure).
+  ~Impl() {
+    if (db != nullptr) sqlite3_close(db);
+    if (lock_fd >= 0) ::close(lock_fd);
+  }
+
   std::string ArchivesDir() const { return o.dir + "/archives"; }
 
   TimeNs Now() const { return o.now ? o.now() : NowUtc(); }
@@ -649,11 +655,7 @@ Outbox::Outbox(OutboxOptions options, Credentials credentials) : impl_(std::make
   impl_->Open();
 }
 
-Outbox::~Outbox() {
-  Stop();
-  if (impl_->db != nullptr) sqlite3_close(impl_->db);
-  if (impl_->lock_fd >= 0) ::close(impl_->lock_fd);
-}
+Outbox::~Outbox() { Stop(); }
 
 void Outbox::Add(const std::string& folder) {
   impl_->Add(folder);
