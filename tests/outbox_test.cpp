@@ -243,37 +243,37 @@ struct LogCapture {
 // ---------------------------------------------------------------- options
 
 TEST(OutboxOptions, RedactsCredentialsInUrls) {
-  EXPECT_EQ(RedactUrl("ftps://user:secret@host:21/dir/"), "ftps://***@host:21/dir/");
+  EXPECT_EQ(RedactUrl("ftps://user:secret@host:21/dir/"), "ftps://user:***@host:21/dir/");
   EXPECT_EQ(RedactUrl("sftp://host/dir/a@b"), "sftp://host/dir/a@b");
   EXPECT_EQ(RedactUrl("ftp://host/"), "ftp://host/");
 }
 
+// CheckOptions' ConfigError message for these options; "" when it accepts them.
+std::string RefusalOf(const OutboxOptions& options) {
+  try {
+    CheckOptions(options);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 TEST(OutboxOptions, RefusesPlainFtpUnchosenAndUnpinnedSftp) {
   Box box;
-  box.options.server.url = "ftp://127.0.0.1:21/";
-  box.options.server.scheme = Scheme::kFtp;
-  try {
-    CheckOptions(box.options);
-    FAIL() << "plain FTP accepted without allow_plain_ftp";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("allow_plain_ftp"), std::string::npos) << e.what();
-  }
-  box.options.server.url = "sftp://127.0.0.1:22/up/";
-  box.options.server.scheme = Scheme::kSftp;
-  try {
-    CheckOptions(box.options);
-    FAIL() << "SFTP accepted without a pinned host key";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("host_key_sha256"), std::string::npos) << e.what();
-  }
-  box.options.server.url = "ftps://user:pw@127.0.0.1/";
-  box.options.server.scheme = Scheme::kFtps;
-  try {
-    CheckOptions(box.options);
-    FAIL() << "a URL with credentials accepted";
-  } catch (const ConfigError& e) {
-    EXPECT_EQ(std::string(e.what()).find("pw"), std::string::npos) << e.what();
-  }
+  const auto refused = [&](const std::string& url, Scheme scheme) {
+    box.options.server.url = url;
+    box.options.server.scheme = scheme;
+    return RefusalOf(box.options);
+  };
+  std::string why = refused("ftp://127.0.0.1:21/", Scheme::kFtp);
+  ASSERT_FALSE(why.empty()) << "plain FTP accepted without allow_plain_ftp";
+  EXPECT_NE(why.find("allow_plain_ftp"), std::string::npos) << why;
+  why = refused("sftp://127.0.0.1:22/up/", Scheme::kSftp);
+  ASSERT_FALSE(why.empty()) << "SFTP accepted without a pinned host key";
+  EXPECT_NE(why.find("host_key_sha256"), std::string::npos) << why;
+  why = refused("ftps://user:pw@127.0.0.1/", Scheme::kFtps);
+  ASSERT_FALSE(why.empty()) << "a URL with credentials accepted";
+  EXPECT_EQ(why.find("pw"), std::string::npos) << why;
 }
 
 TEST(OutboxOptions, CredentialsFileMustBeTheServicesAlone) {

@@ -321,6 +321,11 @@ void EnsureWritableDirectory(const std::string& dir, std::string_view role) {
   ::unlink(probe.c_str());
 }
 
+std::string ResolveFrom(const std::string& file, const std::string& path) {
+  if (path.empty() || fs::path(path).is_absolute()) return path;
+  return (fs::path(ParentDirectory(file)) / path).lexically_normal().string();
+}
+
 std::int64_t DurableWriteSteps() { return g_steps.load(); }
 
 void FaultStep() { Step(); }

@@ -14,11 +14,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string Resolve(const std::string& file, const std::string& path) {
-  if (path.empty() || fs::path(path).is_absolute()) return path;
-  return (fs::path(files::ParentDirectory(file)) / path).lexically_normal().string();
-}
-
 std::string HostName() {
   char name[256] = {};
   if (::gethostname(name, sizeof name - 1) != 0 || name[0] == '\0') return "box";
@@ -79,11 +74,11 @@ OutboxOptions ReadOutboxTable(const toml::table& table, const std::string& file,
                                 RedactUrl(s.url)));
   if (o.departures_dir.empty() && !data_dir.empty()) o.departures_dir = data_dir + "/departures";
   if (o.dir.empty() && !data_dir.empty()) o.dir = data_dir + "/outbox";
-  s.credentials_file = Resolve(file, s.credentials_file);
-  s.ca_file = Resolve(file, s.ca_file);
-  s.known_hosts = Resolve(file, s.known_hosts);
-  o.departures_dir = Resolve(file, o.departures_dir);
-  o.dir = Resolve(file, o.dir);
+  s.credentials_file = files::ResolveFrom(file, s.credentials_file);
+  s.ca_file = files::ResolveFrom(file, s.ca_file);
+  s.known_hosts = files::ResolveFrom(file, s.known_hosts);
+  o.departures_dir = files::ResolveFrom(file, o.departures_dir);
+  o.dir = files::ResolveFrom(file, o.dir);
   try {
     CheckOptions(o);
   } catch (const ConfigError& e) {
@@ -118,7 +113,7 @@ OutboxOptions LoadOutboxOptions(const std::string& path) {
   std::string data_dir;
   if (const auto* svc = doc.get("service"); svc != nullptr && svc->is_table())
     if (const auto* d = svc->as_table()->get("data_dir"); d != nullptr && d->is_string())
-      data_dir = Resolve(path, d->as_string()->get());
+      data_dir = files::ResolveFrom(path, d->as_string()->get());
   toml::table echo;
   return ReadOutboxTable(*out->as_table(), path, data_dir, echo);
 }

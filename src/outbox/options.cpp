@@ -14,16 +14,6 @@
 
 namespace deptrack::outbox {
 
-std::string RedactUrl(const std::string& url) {
-  const auto scheme_end = url.find("://");
-  if (scheme_end == std::string::npos) return url;
-  const auto host_start = scheme_end + 3;
-  const auto path_start = url.find('/', host_start);
-  const auto at = url.rfind('@', path_start == std::string::npos ? url.size() : path_start);
-  if (at == std::string::npos || at < host_start) return url;
-  return url.substr(0, host_start) + "***@" + url.substr(at + 1);
-}
-
 void CheckOptions(const OutboxOptions& o) {
   const auto fail = [](const std::string& key, const std::string& what) {
     throw ConfigError(fmt::format("[outbox]: key '{}' {}", key, what));
@@ -103,11 +93,8 @@ Credentials ReadCredentials(const std::string& path) {
     throw ConfigError(fmt::format("credentials file {}: 'user' is missing", path));
   if (c.password.empty() && c.private_key.empty())
     throw ConfigError(fmt::format("credentials file {}: needs 'password' or 'private_key'", path));
-  const auto resolve = [&](std::string& p) {
-    if (!p.empty() && p.front() != '/') p = files::ParentDirectory(path) + "/" + p;
-  };
-  resolve(c.private_key);
-  resolve(c.public_key);
+  c.private_key = files::ResolveFrom(path, c.private_key);
+  c.public_key = files::ResolveFrom(path, c.public_key);
   return c;
 }
 

@@ -516,17 +516,17 @@ struct Outbox::Impl {
     return static_cast<std::int64_t>(v.f_bavail) * static_cast<std::int64_t>(v.f_frsize);
   }
 
-  bool NeedsRoom() const {
-    if (o.quota_bytes > 0 && UsedBytes() > o.quota_bytes) return true;
-    const auto free = FreeBytes();
-    return free >= 0 && free < o.min_free_bytes;
+  bool NeedsRoom(std::int64_t used, std::int64_t free) const {
+    return (o.quota_bytes > 0 && used > o.quota_bytes) || (free >= 0 && free < o.min_free_bytes);
   }
 
   // Deletes confirmed departures (oldest first), then the side camera's
   // JPEGs of departures not yet zipped, while the disk needs room.
   void MakeRoom() {
     std::lock_guard lock(db_mutex);
-    while (NeedsRoom()) {
+    // Measured once a pass, and again only after something was removed.
+    std::int64_t used = UsedBytes(), free = FreeBytes();
+    for (; NeedsRoom(used, free); used = UsedBytes(), free = FreeBytes()) {
       std::string name, folder;
       {
         Stmt s(db,
@@ -579,12 +579,10 @@ struct Outbox::Impl {
             "the disk needs the room)",
             dropped, name);
     }
-    UpdateDiskState();
+    UpdateDiskState(used, free);
   }
 
-  void UpdateDiskState() {
-    const auto used = UsedBytes();
-    const auto free = FreeBytes();
+  void UpdateDiskState(std::int64_t used, std::int64_t free) {
     const std::string was = disk_state;
     disk_state = "ok";
     disk_message.clear();

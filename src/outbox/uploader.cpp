@@ -266,24 +266,22 @@ struct Uploader::Impl {
     if (rc != CURLE_OK) throw InputError(Describe(rc, "uploading " + name));
   }
 
-  // The remote file's SHA-256, streamed.
+  // The remote file's bytes, to `write(data, size, count, sink)`.
+  void Fetch(const std::string& name, curl_write_callback write, void* sink) {
+    Prepare(FileUrl(name));
+    curl_easy_setopt(curl, CURLOPT_WRITEFUNCTION, write);
+    curl_easy_setopt(curl, CURLOPT_WRITEDATA, sink);
+    const CURLcode rc = curl_easy_perform(curl);
+    if (rc != CURLE_OK) throw InputError(Describe(rc, "reading back " + name));
+  }
   std::string RemoteHash(const std::string& name) {
     hash::Sha256 digest;
-    Prepare(FileUrl(name));
-    curl_easy_setopt(curl, CURLOPT_WRITEFUNCTION, &WriteHash);
-    curl_easy_setopt(curl, CURLOPT_WRITEDATA, &digest);
-    const CURLcode rc = curl_easy_perform(curl);
-    if (rc != CURLE_OK) throw InputError(Describe(rc, "reading back " + name));
+    Fetch(name, &WriteHash, &digest);
     return digest.Hex();
   }
-
   std::string Get(const std::string& name) {
     std::string out;
-    Prepare(FileUrl(name));
-    curl_easy_setopt(curl, CURLOPT_WRITEFUNCTION, &WriteString);
-    curl_easy_setopt(curl, CURLOPT_WRITEDATA, &out);
-    const CURLcode rc = curl_easy_perform(curl);
-    if (rc != CURLE_OK) throw InputError(Describe(rc, "reading back " + name));
+    Fetch(name, &WriteString, &out);
     return out;
   }
 

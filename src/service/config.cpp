@@ -25,11 +25,6 @@ const EnumNames<video::Plane> kPlaneNames = {{"green", video::Plane::kGreen},
                                              {"blue", video::Plane::kBlue},
                                              {"gray", video::Plane::kGray}};
 
-std::string Resolve(const std::string& config_file, const std::string& path) {
-  if (path.empty() || fs::path(path).is_absolute()) return path;
-  return (fs::path(files::ParentDirectory(config_file)) / path).lexically_normal().string();
-}
-
 // "HH:MM" → minutes after midnight.
 int ParseClock(const TomlOptionReader& r, std::string_view key, const std::string& text) {
   int h = -1, m = -1;
@@ -156,10 +151,10 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
       r.FailAt("http_port", "key 'http_port' must be in [0, 65535] (0: no endpoint)");
     if (c.http_port != 0 && c.http_address.empty())
       r.FailAt("http_address", "key 'http_address' must name an address");
-    c.site = Resolve(path, c.site);
-    c.data_dir = Resolve(path, c.data_dir);
+    c.site = files::ResolveFrom(path, c.site);
+    c.data_dir = files::ResolveFrom(path, c.data_dir);
     c.status_file = c.status_file.empty() ? (fs::path(c.data_dir) / "status.json").string()
-                                          : Resolve(path, c.status_file);
+                                          : files::ResolveFrom(path, c.status_file);
     echo.insert_or_assign("site", c.site);
     echo.insert_or_assign("data_dir", c.data_dir);
     echo.insert_or_assign("status_file", c.status_file);
@@ -265,7 +260,7 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
       s.size = {1, 1};  // checked here with a placeholder; the calibration's replaces it
       if (const auto why = s.Validate(); !why.empty())
         r.Fail(t.source(), fmt::format("camera '{}': {}", s.name, why));
-      cc.calibration = Resolve(path, cc.calibration);
+      cc.calibration = files::ResolveFrom(path, cc.calibration);
       echo.insert_or_assign("url", video::RedactUrl(s.url));
       echo.insert_or_assign("calibration", cc.calibration);
       echo_cameras.push_back(std::move(echo));

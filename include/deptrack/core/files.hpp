@@ -130,6 +130,10 @@ void EnsureWritableDirectory(const std::string& dir, std::string_view role);
 // The folder an output file will be written to ("." for a bare name).
 std::string ParentDirectory(const std::string& path);
 
+// A path named in `file` (a configuration): absolute or empty as it is,
+// relative to `file`'s folder otherwise.
+std::string ResolveFrom(const std::string& file, const std::string& path);
+
 // Test hook for crash-safety tests: when the environment variable
 // DEPTRACK_FAULT_KILL_AT=N is set, the N-th durable-write step of the process
 // (counted over all AtomicFile commits: temporary file created, half

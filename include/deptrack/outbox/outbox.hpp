@@ -40,6 +40,7 @@
 #include <vector>
 
 #include "deptrack/core/time.hpp"
+#include "deptrack/video/live_source.hpp"
 
 namespace deptrack::outbox {
 
@@ -108,8 +109,8 @@ void CheckOptions(const OutboxOptions& options);
 // Reads the credentials file; ConfigError when it is missing, not a regular
 // file, readable or writable by group or others, or malformed.
 Credentials ReadCredentials(const std::string& path);
-// The URL with any user:password@ removed, for messages.
-std::string RedactUrl(const std::string& url);
+// URLs in messages: the cameras' redaction (user:***@host).
+using video::RedactUrl;
 
 // One attempt's outcome (the uploader's).
 struct UploadResult {
