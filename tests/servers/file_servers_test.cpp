@@ -252,7 +252,9 @@ TEST_F(FileServersTest, FtpMaxFileBytesFailsABiggerUpload) {
 
   const CurlResult big = Curl({"-T", Payload("big.zip", 300000), FtpUrl(server, "big.zip")});
   EXPECT_NE(big.exit_code, 0) << big.output;
-  EXPECT_NE(big.output.find("451"), std::string::npos) << big.output;
+  // The server's 451, or, when vsftpd closes the data connection before
+  // curl reads the reply, curl's broken pipe (exit 55): refused either way.
+  EXPECT_TRUE(big.output.find("451") != std::string::npos || big.exit_code == 55) << big.output;
   EXPECT_EQ(SizeOf(server.root() + "/big.zip"), 100000);  // what fitted stays
 }
 
