@@ -14,7 +14,8 @@ namespace deptrack::fusion {
 
 std::string FusedCsvHeader() {
   return "utc,e_m,n_m,u_m,lat_deg,lon_deg,h_ellipsoid_m,along_m,cross_m,height_above_runway_m,"
-         "sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,segment,cameras,status,size_m";
+         "sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,segment,cameras,status,size_m,"
+         "cov_en_m2,cov_eu_m2,cov_nu_m2,sigma_ve_mps,sigma_vn_mps,sigma_vu_mps";
 }
 
 std::vector<bool> StereoSupported(const std::vector<FusedState>& states, double window_s) {
@@ -62,15 +63,17 @@ std::string FusedCsv(const std::vector<FusedState>& states, const geo::LocalFram
     const geo::RunwayCoords rc = runway.FromEnu(p);
     // A covariance diagonal can only be negative by rounding; clamp to 0.
     const auto sigma = [&](int i) { return std::sqrt(std::max(0.0, s.p_cov_m2(i, i))); };
+    const auto sigma_v = [&](int i) { return std::sqrt(std::max(0.0, s.v_cov(i, i))); };
     // Same precision as the points CSV: millimetres, 1e-9 degrees.
     out += fmt::format(
         "{},{:.3f},{:.3f},{:.3f},{:.9f},{:.9f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},{:.3f},"
-        "{:.3f},{:.3f},{:.3f},{},{},{},{}\n",
+        "{:.3f},{:.3f},{:.3f},{},{},{},{},{:.6g},{:.6g},{:.6g},{:.4f},{:.4f},{:.4f}\n",
         FormatUtc(s.t, base), p.x(), p.y(), p.z(), lla.lat_deg, lla.lon_deg, lla.h_ellipsoid_m,
         rc.along_m, rc.cross_m, rc.height_m, sigma(0), sigma(1), sigma(2), s.v_enu_mps.x(),
         s.v_enu_mps.y(), s.v_enu_mps.z(), s.segment, s.cameras,
         stereo[k] ? std::string(kind) : mono,
-        s.size_m > 0 ? fmt::format("{:.1f}", s.size_m) : std::string());
+        s.size_m > 0 ? fmt::format("{:.1f}", s.size_m) : std::string(), s.p_cov_m2(0, 1),
+        s.p_cov_m2(0, 2), s.p_cov_m2(1, 2), sigma_v(0), sigma_v(1), sigma_v(2));
   }
   return out;
 }

@@ -223,6 +223,11 @@ std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecor
   std::vector<std::string> names =
       WriteTrackProducts([&](std::string_view n) { return dir.File(n); }, d.tracks, raw, d.filtered,
                          d.smoothed, *o.site);
+  // The site as it was when recorded (its effective values, which
+  // site::SiteFromToml reads back unchanged), so the departure can be
+  // analysed wherever it goes (`deptrack analyze`, `deptrack archive`).
+  files::WriteFileAtomically(dir.File("site.toml"), site::Describe(*o.site));
+  names.emplace_back("site.toml");
   const bool has_configuration = !o.configuration.empty();
   if (has_configuration) {
     files::WriteFileAtomically(dir.File("configuration.toml"), o.configuration);

@@ -173,6 +173,15 @@ SurveyPoint ReadPoint(const toml::table& t, const std::string& file, int index,
   return p;
 }
 
+SiteObstacle ReadObstacle(const toml::table& t, const std::string& file, int index) {
+  TableReader r(t, file, EntryContext(t, "obstacle", index), {"name", "point", "accuracy_m"});
+  SiteObstacle o;
+  o.point = r.NonEmptyString("point");
+  o.name = r.OptString("name").value_or(o.point);
+  o.accuracy_m = r.Number("accuracy_m", o.accuracy_m);
+  return o;
+}
+
 CameraInstall ReadCamera(const toml::table& t, const std::string& file, int index) {
   TableReader r(t, file, EntryContext(t, "camera", index),
                 {"name", "point", "aim_point", "mount_height_m", "image_width", "image_height",
@@ -304,6 +313,38 @@ std::optional<Problem> Check(const Site& s) {
                                s.runway_start, s.runway_departure_end, rise_m, runway_len,
                                100 * kMaxRunwaySlope)};
   }
+  if (!s.runway_clearway_end.empty()) {
+    if (!has_point(s.runway_clearway_end)) {
+      return Problem{"runway.clearway_end", "[runway] clearway_end: '" + s.runway_clearway_end +
+                                                "' is not a [[point]] name"};
+    }
+    // Beyond the DER, on the extended centreline, at most a clearway's length.
+    const geo::RunwayFrame rw(geo::LocalFrame(der), start, der);
+    const geo::RunwayCoords c =
+        rw.FromEnu(geo::LocalFrame(der).EnuFromLla(s.Point(s.runway_clearway_end).lla));
+    if (!(c.along_m > 0 && c.along_m <= kClearwayMaxM &&
+          std::abs(c.cross_m) <= kClearwayMaxM / 4)) {
+      return Problem{"runway.clearway_end",
+                     fmt::format("[runway] clearway_end '{}' is {:.1f} m along and {:.1f} m "
+                                 "across from the DER; a clearway end lies beyond the DER, at "
+                                 "most {} m along and {} m across",
+                                 s.runway_clearway_end, c.along_m, c.cross_m, kClearwayMaxM,
+                                 kClearwayMaxM / 4)};
+    }
+  }
+  for (size_t i = 0; i < s.obstacles.size(); ++i) {
+    const SiteObstacle& o = s.obstacles[i];
+    const std::string at = fmt::format("obstacle[{}]", i);
+    if (!has_point(o.point)) {
+      return Problem{at + ".point",
+                     "[[obstacle]] point: '" + o.point + "' is not a [[point]] name"};
+    }
+    if (!(o.accuracy_m >= 0 && o.accuracy_m <= kMaxObstacleAccuracyM)) {
+      return Problem{at + ".accuracy_m",
+                     fmt::format("[[obstacle]] '{}': key 'accuracy_m' = {} must be in [0, {}] m",
+                                 o.name, o.accuracy_m, kMaxObstacleAccuracyM)};
+    }
+  }
   const geo::Lla& origin = s.Point(s.origin_point).lla;
   for (size_t i = 0; i < s.points.size(); ++i) {
     const double d = geo::SolveGeodesicInverse(origin, s.points[i].lla).distance_m;
@@ -433,11 +474,12 @@ Site SiteFromToml(const std::string& text, const std::string& source_name) {
                                   e.description()));
   }
   for (auto&& [key, node] : root) {
-    static const std::set<std::string_view> kTop = {"site", "point", "runway", "camera"};
+    static const std::set<std::string_view> kTop = {"site", "point", "runway", "camera",
+                                                    "obstacle"};
     if (!kTop.count(key.str())) {
       throw ConfigError(
           fmt::format("{}: unknown top-level key '{}' (known: [site], [[point]], "
-                      "[runway], [[camera]])",
+                      "[runway], [[camera]], [[obstacle]])",
                       Where(source_name, key.source()), key.str()));
     }
   }
@@ -465,10 +507,15 @@ Site SiteFromToml(const std::string& text, const std::string& source_name) {
   const toml::table* rt = Table(root, "runway", source_name);
   if (rt == nullptr) throw ConfigError(source_name + ": missing [runway] table");
   {
-    TableReader r(*rt, source_name, "[runway]", {"name", "start", "departure_end"});
+    TableReader r(*rt, source_name, "[runway]", {"name", "start", "departure_end", "clearway_end"});
     site.runway_name = r.NonEmptyString("name");
     site.runway_start = r.NonEmptyString("start");
     site.runway_departure_end = r.NonEmptyString("departure_end");
+    site.runway_clearway_end = r.OptString("clearway_end").value_or("");
+  }
+  index = 0;
+  for (const toml::table* t : ArrayOfTables(root, "obstacle", source_name)) {
+    site.obstacles.push_back(ReadObstacle(*t, source_name, ++index));
   }
   index = 0;
   for (const toml::table* t : ArrayOfTables(root, "camera", source_name)) {
@@ -511,6 +558,12 @@ std::string Describe(const Site& site) {
   out += "\n[runway]\n";
   out += fmt::format("name = {}\nstart = {}\ndeparture_end = {}\n", Quote(site.runway_name),
                      Quote(site.runway_start), Quote(site.runway_departure_end));
+  if (!site.runway_clearway_end.empty())
+    out += fmt::format("clearway_end = {}\n", Quote(site.runway_clearway_end));
+  for (const auto& o : site.obstacles) {
+    out += fmt::format("\n[[obstacle]]\nname = {}\npoint = {}\naccuracy_m = {}\n", Quote(o.name),
+                       Quote(o.point), o.accuracy_m);
+  }
   for (const auto& c : site.cameras) {
     out += "\n[[camera]]\n";
     out += fmt::format("name = {}\npoint = {}\n", Quote(c.name), Quote(c.point));

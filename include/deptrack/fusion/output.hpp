@@ -2,7 +2,8 @@
 // The fused-track CSV: one row per filtered (or smoothed) state, header
 //   utc,e_m,n_m,u_m,lat_deg,lon_deg,h_ellipsoid_m,along_m,cross_m,
 //   height_above_runway_m,sigma_e_m,sigma_n_m,sigma_u_m,ve_mps,vn_mps,vu_mps,
-//   segment,cameras,status,size_m
+//   segment,cameras,status,size_m,cov_en_m2,cov_eu_m2,cov_nu_m2,
+//   sigma_ve_mps,sigma_vn_mps,sigma_vu_mps
 // The position columns are those of the triangulated points CSV
 // (triangulate/output.hpp): ENU about the site origin, WGS-84 latitude,
 // longitude and ellipsoidal height, and the runway frame (along from the
@@ -14,6 +15,8 @@
 //   cameras                          cameras whose centroids were merged into
 //                                    the state, '+'-joined ("master+remote")
 //   status                           "filtered" or "smoothed"
+//   cov_en_m2, cov_eu_m2, cov_nu_m2  the position covariance's off-diagonal terms
+//   sigma_ve_mps ... sigma_vu_mps    one-sigma of the velocity, m/s
 // analysis::ReadPointsCsv finds the columns it needs by name.
 
 #include <string>

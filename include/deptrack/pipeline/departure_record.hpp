@@ -19,7 +19,7 @@
 //   else {name, trigger_utc, wanted, complete, error, frames [{file, index,
 //   utc}]}: the side camera's burst, side_NN.jpg), configuration (file name
 //   or null), files [{name, bytes, sha256}] (every other file of the
-//   folder).
+//   folder, site.toml among them: the site's effective values).
 
 #include <chrono>
 #include <functional>

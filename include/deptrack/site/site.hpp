@@ -28,9 +28,11 @@ inline constexpr double kMaxGeoidSeparationM = 120.0;  // |N|; the geoid spans -
 inline constexpr double kMaxPointDistanceM = 50000.0;  // every survey point from the origin
 inline constexpr double kRunwayMinM = 100.0;           // start to departure end
 inline constexpr double kRunwayMaxM = 6000.0;
-inline constexpr double kMaxRunwaySlope = 0.05;    // height difference of the ends / length
-inline constexpr double kMaxMountHeightM = 100.0;  // |mount_height_m|
-inline constexpr int kImageMinPx = 16;             // each side
+inline constexpr double kClearwayMaxM = 600.0;          // DER to clearway end, along
+inline constexpr double kMaxObstacleAccuracyM = 100.0;  // [[obstacle]] accuracy_m
+inline constexpr double kMaxRunwaySlope = 0.05;         // height difference of the ends / length
+inline constexpr double kMaxMountHeightM = 100.0;       // |mount_height_m|
+inline constexpr int kImageMinPx = 16;                  // each side
 inline constexpr int kImageMaxPx = 16384;
 inline constexpr double kPixelPitchMinUm = 0.5;
 inline constexpr double kPixelPitchMaxUm = 100.0;
@@ -68,6 +70,14 @@ struct CameraInstall {
   double focal_px() const { return focal_length_mm * 1000.0 / pixel_pitch_um; }
 };
 
+// An obstacle the departure analysis measures clearance to: the survey
+// point of its top, and how well that is known.
+struct SiteObstacle {
+  std::string name;         // defaults to the point's name
+  std::string point;        // survey point of the obstacle's top
+  double accuracy_m = 0.0;  // one sigma of the top's position (each axis), [0, 100]
+};
+
 // Thread-compatible value; const methods may be called from several threads.
 struct Site {
   std::string name;
@@ -79,6 +89,10 @@ struct Site {
   std::string runway_name;
   std::string runway_start;          // survey point where the take-off roll starts
   std::string runway_departure_end;  // survey point of the DER
+  // Survey point of the clearway's far end ("" = none). The departure
+  // criteria's DER elevation is the higher of it and the DER.
+  std::string runway_clearway_end;
+  std::vector<SiteObstacle> obstacles;
   std::vector<CameraInstall> cameras;
 
   const SurveyPoint& Point(const std::string& name) const;     // throws InputError
