@@ -37,8 +37,12 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)
 # The outbox: archives (libzip), its state (SQLite), uploads (libcurl).
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+# The report's plots (src/report/): PLplot's C API with its cairo devices.
+pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 find_package(SQLite3 REQUIRED)
 find_package(CURL REQUIRED)
+# The departure archive's central catalogue: PostgreSQL (+ PostGIS on the server).
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 # The health endpoint: cpp-httplib serves, prometheus-cpp writes the text format.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(prometheus-cpp CONFIG REQUIRED)
@@ -92,11 +96,12 @@ target_link_libraries(deptrack_lib PUBLIC Eigen3::Eigen Ceres::ceres ${Geographi
                                           ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBAV
                                           OpenSSL::Crypto nlohmann_json::nlohmann_json PkgConfig::SYSTEMD
                                           PkgConfig::LIBV4L2 PkgConfig::LIBZIP SQLite::SQLite3
-                                          CURL::libcurl)
+                                          CURL::libcurl PkgConfig::LIBPQ)
 target_include_directories(deptrack_lib SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS}
                                                       ${OpenCV_INCLUDE_DIRS}
                                                       ${READERWRITERQUEUE_INCLUDE_DIR})
-target_link_libraries(deptrack_lib PRIVATE PkgConfig::HTTPLIB prometheus-cpp::core)
+target_link_libraries(deptrack_lib PRIVATE PkgConfig::HTTPLIB prometheus-cpp::core
+                                           PkgConfig::PLPLOT)
 
 # The executable: main only dispatches subcommands (src/app/).
 file(GLOB DEPTRACK_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/app/*.cpp)

@@ -14,6 +14,8 @@ packages=(
   libzip-dev libsqlite3-dev libsystemd-dev libssl-dev nlohmann-json3-dev
   libcpp-httplib-dev prometheus-cpp-dev
   libavformat-dev libavcodec-dev libavutil-dev libswscale-dev
+  # the report's plots (PLplot, its cairo PNG/SVG devices)
+  libplplot-dev plplot-driver-cairo
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
   # video encode/decode for simulation and replay; ffmpeg is also the tests'
@@ -26,7 +28,12 @@ packages=(
   # pam_userdb against a Berkeley DB that perl's DB_File writes) and SFTP
   # (OpenSSH's sshd) servers, keys and certificates made by the tests
   vsftpd openssh-server openssh-client openssl perl libpam-modules curl
+  # the departure archive: libpq to build against; PostgreSQL 15 with PostGIS
+  # for archive_test's real central catalogue
+  postgresql postgresql-15-postgis-3 libpq-dev
   time
+  # the report's test opens the HTML page in headless Chromium
+  chromium
 )
 
 missing=()

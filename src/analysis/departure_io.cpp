@@ -10,6 +10,7 @@
 #include "core/toml_reader.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
+#include "deptrack/core/markup.hpp"
 #include "deptrack/site/site.hpp"
 #include "io/cells.hpp"
 #include "io/csv.hpp"
@@ -436,31 +437,6 @@ std::string GeoJson(const Profile& p, const RunwayGeometry& g, const DepartureIn
   return ordered_json{{"type", "FeatureCollection"}, {"features", features}}.dump(1) + "\n";
 }
 
-namespace {
-std::string XmlEscape(std::string_view s) {
-  std::string out;
-  for (char ch : s) {
-    switch (ch) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += ch;
-    }
-  }
-  return out;
-}
-}  // namespace
-
 std::string Kml(const Profile& p, const RunwayGeometry& g, const DepartureInfo& info) {
   std::string coords;
   for (const ProfilePoint& q : p.points)
@@ -470,21 +446,21 @@ std::string Kml(const Profile& p, const RunwayGeometry& g, const DepartureInfo& 
   const auto& d = g.runway.departure_end();
   std::string out = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
   out += "<kml xmlns=\"http://www.opengis.net/kml/2.2\"><Document>\n";
-  out += fmt::format("<name>{}</name>\n", XmlEscape(info.id));
+  out += fmt::format("<name>{}</name>\n", EscapeMarkup(info.id));
   out += fmt::format(
       "<Placemark><name>{}</name><LineString><extrude>1</extrude><altitudeMode>absolute</"
       "altitudeMode><coordinates>{}</coordinates></LineString></Placemark>\n",
-      XmlEscape(info.id), coords);
+      EscapeMarkup(info.id), coords);
   out += fmt::format(
       "<Placemark><name>runway {}</name><LineString><altitudeMode>clampToGround</"
       "altitudeMode><coordinates>{:.8f},{:.8f},0 {:.8f},{:.8f},0</coordinates></LineString></"
       "Placemark>\n",
-      XmlEscape(info.runway_name), s.lon_deg, s.lat_deg, d.lon_deg, d.lat_deg);
+      EscapeMarkup(info.runway_name), s.lon_deg, s.lat_deg, d.lon_deg, d.lat_deg);
   for (const Obstacle& o : g.obstacles) {
     out += fmt::format(
         "<Placemark><name>{}</name><Point><altitudeMode>absolute</altitudeMode><coordinates>{:.8f},"
         "{:.8f},{:.2f}</coordinates></Point></Placemark>\n",
-        XmlEscape(o.name), o.top.lon_deg, o.top.lat_deg,
+        EscapeMarkup(o.name), o.top.lon_deg, o.top.lat_deg,
         o.top.h_ellipsoid_m - g.geoid_separation_m);
   }
   out += "</Document></kml>\n";
