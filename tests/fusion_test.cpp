@@ -747,7 +747,7 @@ TEST(FusedCsv, WritesEveryStateWithPositionSigmaAndVelocity) {
   std::getline(text, line);
   EXPECT_EQ(line, FusedCsvHeader());
   const auto header = SplitCsv(line);
-  ASSERT_EQ(header.size(), 20u);
+  ASSERT_EQ(header.size(), 26u);
   const auto col = [&](const char* name) {
     return static_cast<size_t>(std::find(header.begin(), header.end(), name) - header.begin());
   };
@@ -767,6 +767,10 @@ TEST(FusedCsv, WritesEveryStateWithPositionSigmaAndVelocity) {
     EXPECT_EQ(f[col("status")], "smoothed");
     // No boxes in this run: the size is not measured, the cell empty.
     EXPECT_EQ(f[col("size_m")], "");
+    // The covariance's off-diagonal terms and the velocity σ.
+    EXPECT_NEAR(std::stod(f[col("cov_en_m2")]), s.p_cov_m2(0, 1),
+                1e-5 * std::abs(s.p_cov_m2(0, 1)) + 1e-9);
+    EXPECT_NEAR(std::stod(f[col("sigma_vu_mps")]), std::sqrt(s.v_cov(2, 2)), 6e-5);
     ++k;
   }
   EXPECT_EQ(k, res.smoothed.size());

@@ -102,7 +102,7 @@ TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
   EXPECT_EQ(meta["complete"], false);
   EXPECT_EQ(meta["states"]["smoothed"], r.pipeline.smoothed.size());
   EXPECT_EQ(meta["calibrations"].size(), 2u);
-  ASSERT_EQ(meta["files"].size(), 5u);
+  ASSERT_EQ(meta["files"].size(), 6u);  // the track products and site.toml
   for (const auto& f : meta["files"]) {
     const std::string path = (dep / f["name"].get<std::string>()).string();
     EXPECT_EQ(f["sha256"], hash::Sha256HexOfFile(path)) << path;
@@ -230,9 +230,9 @@ TEST(Replay, AKillDuringTheWritesLeavesOnlyCompleteFilesAndFolders) {
     }
     return l;
   };
-  const std::vector<std::string> names = {"master_track2d.csv", "remote_track2d.csv",
-                                          "points.csv",         "filtered.csv",
-                                          "smoothed.csv",       "departure.json"};
+  const std::vector<std::string> names = {"master_track2d.csv", "remote_track2d.csv", "points.csv",
+                                          "filtered.csv",       "smoothed.csv",       "site.toml",
+                                          "departure.json"};
   ASSERT_EQ(run(0), 0);
   const auto [finished, partial] = listing();
   ASSERT_EQ(finished.size(), 1u);
@@ -240,7 +240,7 @@ TEST(Replay, AKillDuringTheWritesLeavesOnlyCompleteFilesAndFolders) {
   const fs::path folder = departures / finished.front();
   std::map<std::string, std::string> departure;
   for (const auto& n : names) departure[n] = testing::ReadFile((folder / n).string());
-  // The folder: created (1), six files of six steps each, synced, renamed,
+  // The folder: created (1), seven files of six steps each, synced, renamed,
   // parent synced.
   const int folder_steps = 1 + 6 * static_cast<int>(names.size()) + 3;
   std::vector<int> folder_kills = {folder_steps - 2, folder_steps - 1};

@@ -19,6 +19,8 @@ constexpr double kFt = 0.3048;
 constexpr double kAirborneAboveGroundM = 10 * kFt;
 // The local gradient dh/dd is taken over this much track distance.
 constexpr double kGradientBaseM = 150.0;
+// The rate of heading change at the first turn is taken over this much.
+constexpr double kTurnRateBaseM = 200.0;
 
 double Wrap180(double deg) {
   deg = std::fmod(deg + 180.0, 360.0);
@@ -55,13 +57,7 @@ class Track {
   // Height at track distance d (linear between states), its σ including
   // the along-track error through the local gradient.
   At HeightAt(double d) const {
-    const auto& pts = p_.points;
-    size_t i = 1;
-    while (i + 1 < pts.size() && pts[i].track_distance_m < d) ++i;
-    const ProfilePoint& a = pts[i - 1];
-    const ProfilePoint& b = pts[i];
-    const double span = b.track_distance_m - a.track_distance_m;
-    const double w = span > 0 ? std::clamp((d - a.track_distance_m) / span, 0.0, 1.0) : 0.0;
+    const auto [a, b, w] = Between(d);
     At r;
     r.height_m = a.height_m + w * (b.height_m - a.height_m);
     const double sh = a.sigma_height_m + w * (b.sigma_height_m - a.sigma_height_m);
@@ -77,19 +73,27 @@ class Track {
     const double lo = std::max(first_d(), d - kGradientBaseM / 2);
     const double hi = std::min(last_d(), d + kGradientBaseM / 2);
     if (hi - lo < 1.0) return 0.0;
-    return (Raw(hi) - Raw(lo)) / (hi - lo);
+    const auto height = [&](double x) {
+      const auto [a, b, w] = Between(x);
+      return a.height_m + w * (b.height_m - a.height_m);
+    };
+    return (height(hi) - height(lo)) / (hi - lo);
   }
 
  private:
-  double Raw(double d) const {
+  struct Span {
+    const ProfilePoint& a;
+    const ProfilePoint& b;
+    double w;  // d = a + w (b − a), clamped to [0, 1]
+  };
+  Span Between(double d) const {
     const auto& pts = p_.points;
     size_t i = 1;
     while (i + 1 < pts.size() && pts[i].track_distance_m < d) ++i;
     const ProfilePoint& a = pts[i - 1];
     const ProfilePoint& b = pts[i];
     const double span = b.track_distance_m - a.track_distance_m;
-    const double w = span > 0 ? std::clamp((d - a.track_distance_m) / span, 0.0, 1.0) : 0.0;
-    return a.height_m + w * (b.height_m - a.height_m);
+    return {a, b, span > 0 ? std::clamp((d - a.track_distance_m) / span, 0.0, 1.0) : 0.0};
   }
   const Profile& p_;
 };
@@ -362,8 +366,14 @@ class Builder {
       const Track::At at = track_.HeightAt(d);
       // The heading's σ moves the crossing along the track by σψ / (dψ/ds),
       // and the height by the gradient times that.
-      const double ds = std::max(1.0, q.track_distance_m - a.track_distance_m);
-      const double rate = std::max(1e-4, std::abs(off - off_a) / ds);  // deg per m
+      // The rate of heading change over kTurnRateBaseM about the crossing
+      // (one state's step is mostly noise).
+      size_t j0 = first_airborne_, j1 = i;
+      while (j0 + 1 < i && pts[j0].track_distance_m < d - kTurnRateBaseM / 2) ++j0;
+      while (j1 + 1 < pts.size() && pts[j1 + 1].track_distance_m <= d + kTurnRateBaseM / 2) ++j1;
+      const double ds = std::max(1.0, pts[j1].track_distance_m - pts[j0].track_distance_m);
+      const double turned = std::abs(Wrap180(pts[j1].track_deg - pts[j0].track_deg));
+      const double rate = std::max(1e-4, turned / ds);  // deg per m
       const double shift_m = std::min(1000.0, q.sigma_track_deg / rate);
       const double sigma = std::hypot(at.sigma_m, at.gradient * shift_m);
       f.value = at.height_m * u_.per_m;
