@@ -4,7 +4,8 @@
 # turns, and a departure recorded as video by the master and remote
 # cameras) is calibrated, the departure videos are replayed through the
 # tracking pipeline with the fitted cameras, and the smoothed 3-D track and
-# the 2-D tracks are compared with the truth. The replay is told the
+# the 2-D tracks are compared with the truth; the departure is then held
+# against the departure criteria and reported. The replay is told the
 # departing type (a 737), so positions refer to its reference point.
 # Output files go to out/demo/.
 set -euo pipefail
@@ -52,4 +53,13 @@ $bin evaluate --site "$site" --points "$out/replay/smoothed.csv" \
   --frames remote="$out/sim/departure_remote.avi.stamps.csv"
 
 echo
-echo "files: $out/"
+echo "== 6. hold the departure against the TERPS departure criteria, beside its truth (deptrack analyze)"
+$bin analyze "$out/replay/departures" --config config/analysis.toml \
+  --truth "$out/sim/departure_truth_video.csv" --out "$out/analysis"
+
+echo
+echo "== 7. plots, summary table and HTML page (deptrack report)"
+$bin report "$out/analysis" --out "$out/report"
+
+echo
+echo "files: $out/ (the report: $out/report/index.html)"

@@ -18,8 +18,13 @@ if ! clang-format --dry-run --Werror "${sources[@]}"; then
   exit 1
 fi
 
-echo "== build (RelWithDebInfo)"
-bash tools/build.sh build
+# -g1 (line tables only) rather than -g: test failures and sanitizer
+# reports still name file and line, and the two builds compile in well
+# under the time full debug information costs (one heavy file: 27 s against
+# 71 s of wall time on this 2-core machine).
+lines_only=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG")
+echo "== build (RelWithDebInfo, line tables)"
+bash tools/build.sh build "${lines_only[@]}"
 echo "== tests"
 ctest --test-dir build --output-on-failure -j"$(nproc)"
 
@@ -29,7 +34,7 @@ if [ "${DEPTRACK_SKIP_ASAN:-0}" != "1" ]; then
   # inside Debian's ceres::Covariance (likely Eigen inline code built two
   # ways, ours and Ceres's); the RelWithDebInfo build runs clean.
   DEPTRACK_BUILD_TYPE=RelWithDebInfo bash tools/build.sh build-asan -DDEPTRACK_SANITIZE=ON \
-    -DDEPTRACK_BUILD_BENCH=OFF
+    -DDEPTRACK_BUILD_BENCH=OFF "${lines_only[@]}"
   echo "== tests under ASan+UBSan"
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir build-asan --output-on-failure -j"$(nproc)"
