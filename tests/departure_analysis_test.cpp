@@ -5,6 +5,7 @@
 // bad inputs (no track, a track that never leaves the runway, a runway with
 // both ends equal, an obstacle behind the runway).
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <cmath>
 #include <filesystem>
@@ -13,12 +14,15 @@
 
 #include "deptrack/analysis/departure.hpp"
 #include "deptrack/analysis/departure_io.hpp"
+#include "deptrack/archive/catalogue.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/fusion/output.hpp"
 #include "deptrack/site/site.hpp"
+#include "support/support.hpp"
 
 namespace deptrack::analysis {
 namespace {
+namespace fs = std::filesystem;
 
 constexpr double kFt = 0.3048;
 constexpr double kNm = 1852.0;
@@ -62,7 +66,10 @@ std::vector<TrackState> Make(const Climb& c, const RunwayGeometry& g) {
     const double rad = heading * M_PI / 180;
     const double step = c.speed_mps * dt;
     const double next_h = h_of(along + step * std::cos(rad));
-    s.v_enu_mps = {c.speed_mps * std::sin(rad), c.speed_mps * std::cos(rad), (next_h - h) / dt};
+    // Along the runway's own axes (not north), so any runway works.
+    s.v_enu_mps = g.runway.along_unit_enu() * c.speed_mps * std::cos(rad) +
+                  g.runway.right_unit_enu() * c.speed_mps * std::sin(rad);
+    s.v_enu_mps.z() = (next_h - h) / dt;
     s.p_cov_m2 = Eigen::Matrix3d::Identity() * c.sigma_m * c.sigma_m;
     s.v_cov = Eigen::Matrix3d::Identity() * 0.25;
     out.push_back(s);
@@ -463,6 +470,61 @@ TEST(DepartureAnalysis, ExportsForAdsbToolsAndMaps) {
   const std::string profile = ProfileCsv(a.profile, g);
   EXPECT_EQ(std::count(profile.begin(), profile.end(), '\n'),
             static_cast<long>(a.profile.points.size() + 1));
+}
+
+// `deptrack analyze` through the binary, on departure folders as the
+// recorder writes them (smoothed.csv, site.toml): every output written, the
+// departure catalogued, a broken folder named while the others still go.
+TEST(AnalyzeCommand, AnalysesFoldersWritesEveryOutputAndCataloguesThem) {
+  const testing::TempDir dir;
+  const auto s = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  const auto g = RunwayGeometryFromSite(s);
+  std::vector<fusion::FusedState> states;
+  for (const TrackState& t : Make(Climb{}, g)) {
+    fusion::FusedState f;
+    f.t = t.t;
+    f.p_enu_m = t.p_enu_m;
+    f.v_enu_mps = t.v_enu_mps;
+    f.p_cov_m2 = t.p_cov_m2;
+    f.v_cov = t.v_cov;
+    f.cameras = "master+remote";
+    states.push_back(f);
+  }
+  const fs::path good = dir.path() / "departures" / "20140804T120000.000Z-001";
+  const fs::path bad = dir.path() / "departures" / "20140804T130000.000Z-002";
+  fs::create_directories(good);
+  fs::create_directories(bad);
+  const std::string csv =
+      fusion::FusedCsv(states, g.frame, g.runway, TimeBase::kUnixEpoch, "smoothed");
+  dir.Write("departures/20140804T120000.000Z-001/smoothed.csv", csv);
+  dir.Write("departures/20140804T120000.000Z-001/site.toml", site::Describe(s));
+  dir.Write("departures/20140804T130000.000Z-002/smoothed.csv",
+            csv.substr(0, csv.find('\n', csv.find('\n') + 1) + 1));  // one state
+  dir.Write("departures/20140804T130000.000Z-002/site.toml", site::Describe(s));
+  const fs::path out = dir.path() / "analysis";
+  const fs::path db = dir.path() / "catalogue.sqlite";
+  const std::string log = (dir.path() / "log.txt").string();
+  const std::string cmd = std::string(DEPTRACK_BINARY) + " analyze " +
+                          (dir.path() / "departures").string() + " --out " + out.string() +
+                          " --db " + db.string() + " --box kokc1 > " + log + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  const std::string text = testing::ReadFile(log);
+  ASSERT_TRUE(WIFEXITED(status)) << text;
+  EXPECT_EQ(WEXITSTATUS(status), 65) << text;  // one folder could not be analysed
+  EXPECT_NE(text.find("20140804T130000.000Z-002/smoothed.csv"), std::string::npos) << text;
+  EXPECT_NE(text.find("at least two"), std::string::npos) << text;
+  const fs::path res = out / good.filename();
+  for (const char* f : {"analysis.json", "profile.csv", "adsb.csv", "track.geojson", "track.kml"})
+    EXPECT_TRUE(fs::exists(res / f)) << f;
+  const auto j = nlohmann::json::parse(testing::ReadFile((res / "analysis.json").string()));
+  EXPECT_EQ(j["format"], "deptrack-analysis/1");
+  EXPECT_EQ(j["runway"]["name"], "17R");
+  EXPECT_EQ(j["verdict"], "pass") << j["failed"] << j["undecided"] << j["not_decidable"];
+  const auto cat = archive::OpenCatalogue(db.string(), false);
+  const auto rows = cat->Find({});
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0].id, "kokc1/20140804T120000.000Z-001");
+  EXPECT_EQ(rows[0].verdict, "pass");
 }
 
 }  // namespace

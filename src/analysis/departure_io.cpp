@@ -396,11 +396,14 @@ std::string AdsbCsv(const Profile& p, const RunwayGeometry& g, const std::string
       "vertical_rate,sigma_altitude_ft,sigma_horizontal_m\n";
   constexpr double kKtPerMps = 3600.0 / kMPerNm;
   for (const ProfilePoint& q : p.points) {
+    // In [0, 360) as printed: 359.97 would print as 360.0.
+    double track = std::round(q.track_deg * 10) / 10;
+    if (track >= 360.0) track -= 360.0;
     out +=
         fmt::format("{},{},{:.7f},{:.7f},{:.1f},{:.1f},{:.1f},{:.1f},{:.0f},{:.1f},{:.2f}\n", id,
                     FormatUtc(q.t, p.base), q.lat_deg, q.lon_deg,
                     (q.h_ellipsoid_m - g.geoid_separation_m) * kFtPerM, q.h_ellipsoid_m * kFtPerM,
-                    q.ground_speed_mps * kKtPerMps, q.track_deg, q.climb_rate_mps * kFtPerM * 60.0,
+                    q.ground_speed_mps * kKtPerMps, track, q.climb_rate_mps * kFtPerM * 60.0,
                     q.sigma_height_m * kFtPerM, std::hypot(q.sigma_along_m, q.sigma_cross_m));
   }
   return out;

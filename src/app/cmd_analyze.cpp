@@ -10,6 +10,7 @@
 
 #include "app/command.hpp"
 #include "deptrack/analysis/departure_io.hpp"
+#include "deptrack/archive/catalogue.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/site/site.hpp"
 
@@ -19,7 +20,7 @@ namespace fs = std::filesystem;
 
 struct Options {
   std::vector<std::string> paths;
-  std::string site, config, criteria, truth, out = "analysis";
+  std::string site, config, criteria, truth, out = "analysis", db, box = "local";
   bool include_monocular = false;
 };
 
@@ -97,6 +98,8 @@ int Run(const Options& o) {
     for (const auto& d : r.rejected) spdlog::warn("{}", d.str());
     truth = std::move(r.value);
   }
+  std::unique_ptr<archive::Catalogue> catalogue;
+  if (!o.db.empty()) catalogue = archive::OpenCatalogue(o.db);
   int failed = 0;
   for (const auto& dir : folders) {
     try {
@@ -108,6 +111,11 @@ int Run(const Options& o) {
       Print(a);
       fmt::print("  wrote {}/ (analysis.json, profile.csv, adsb.csv, track.geojson, track.kml)\n",
                  out);
+      if (catalogue) {
+        catalogue->Store(nullptr, {archive::RecordFromAnalysis(a, o.box, dir.filename().string())});
+        fmt::print("  catalogued in {} as {}/{}\n", catalogue->url(), o.box,
+                   dir.filename().string());
+      }
     } catch (const ConfigError&) {
       throw;
     } catch (const InputError& e) {
@@ -139,6 +147,10 @@ const bool kRegistered = RegisterCommand(
       sub.add_flag("--include-monocular", o->include_monocular,
                    "also use states only one camera supported (their range σ is not bounded)");
       sub.add_option("--out", o->out, "results go to OUT/<departure>/")->capture_default_str();
+      sub.add_option("--db", o->db,
+                     "also store each departure in this catalogue (see `deptrack archive`)");
+      sub.add_option("--box", o->box, "box name the departures are catalogued under")
+          ->capture_default_str();
       return [o] { return Run(*o); };
     });
 
