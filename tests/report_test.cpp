@@ -18,7 +18,6 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <regex>
 #include <string>
 
 #include "deptrack/core/error.hpp"
@@ -464,14 +463,18 @@ TEST(ReportHtml, EveryImageLoadsInHeadlessChromium) {
       Shell(fmt::format("timeout 60 {} {} --user-data-dir={} --dump-dom '{}' 2>{}", chromium, flags,
                         profile1.path().string(), url, (tmp.path() / "chromium_dom.log").string()));
   ASSERT_EQ(dom.exit_code, 0) << Slurp(tmp.path() / "chromium_dom.log");
-  std::smatch m;
-  const std::regex loaded_re("data-images-loaded=\"(\\d+)\""),
-      broken_re("data-images-broken=\"(\\d+)\"");
-  ASSERT_TRUE(std::regex_search(dom.output, m, loaded_re)) << "the page's script did not run:\n"
-                                                           << dom.output.substr(0, 2000);
-  EXPECT_EQ(std::stoi(m[1]), img_tags);
-  ASSERT_TRUE(std::regex_search(dom.output, m, broken_re));
-  EXPECT_EQ(m[1], "0");
+  // The value of an attribute the page's script set on <body> ("" if absent).
+  const auto attribute = [&](const std::string& name) {
+    const std::string key = name + "=\"";
+    const size_t at = dom.output.find(key);
+    if (at == std::string::npos) return std::string();
+    const size_t from = at + key.size();
+    return dom.output.substr(from, dom.output.find('"', from) - from);
+  };
+  const std::string loaded = attribute("data-images-loaded");
+  ASSERT_FALSE(loaded.empty()) << "the page's script did not run:\n" << dom.output.substr(0, 2000);
+  EXPECT_EQ(std::stoi(loaded), img_tags);
+  EXPECT_EQ(attribute("data-images-broken"), "0");
 
   const fs::path shot = tmp.path() / "screenshot.png";
   const ShellRun s = Shell(fmt::format(
