@@ -56,6 +56,11 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
     # after an abandoned transfer (named there).
     gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900
       ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_outbox.supp")
+  elseif(test_name STREQUAL "report_test")
+    # lsan_report.supp: fontconfig's font cache, which PLplot's cairo devices
+    # fill and nothing frees before a `deptrack report` process exits.
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
+      ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_report.supp")
   else()
     gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
   endif()
