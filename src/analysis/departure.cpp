@@ -262,7 +262,9 @@ class Builder {
     const double d1 = from_nm * kMPerNm, d2 = to_nm * kMPerNm;
     if (track_.last_d() < d2) {
       f.verdict = Verdict::kNotDecidable;
-      f.note = fmt::format("the track ends at {} from the DER", Nm(std::max(0.0, track_.last_d())));
+      f.note = track_.last_d() < 0
+                   ? std::string("the track ends before the DER")
+                   : fmt::format("the track ends at {} from the DER", Nm(track_.last_d()));
     } else if (d1 > 0 && track_.first_d() > d1) {
       f.verdict = Verdict::kNotDecidable;
       f.note = fmt::format("the track starts at {} from the DER", Nm(track_.first_d()));

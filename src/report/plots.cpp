@@ -81,6 +81,7 @@ void StandardViewport() { plvpor(0.105, 0.97, 0.10, 0.91); }
 std::string VerdictText(const std::string& v) {
   if (v == "pass") return "PASS";
   if (v == "fail") return "FAIL";
+  if (v == "incomplete") return "INCOMPLETE";
   return "UNDECIDED";
 }
 

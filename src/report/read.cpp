@@ -139,8 +139,8 @@ std::vector<Figure> Figures(const Node& parent) {
 }
 
 void CheckVerdict(const Node& n, std::string_view key, const std::string& v) {
-  if (v != "pass" && v != "fail" && v != "undecided")
-    n.Fail(n.Key(key), fmt::format("'{}' is not pass, fail or undecided", v));
+  if (v != "pass" && v != "fail" && v != "undecided" && v != "incomplete")
+    n.Fail(n.Key(key), fmt::format("'{}' is not pass, fail, undecided or incomplete", v));
 }
 
 Json ParseJson(const std::string& text, const std::string& name) {

@@ -242,15 +242,19 @@ ReportResult WriteReport(const std::vector<Departure>& departures, const ReportO
   // The page.
   int images = 0;
   std::ostringstream h;
-  int n_pass = 0, n_fail = 0, n_undecided = 0;
+  int n_pass = 0, n_fail = 0, n_undecided = 0, n_incomplete = 0;
   for (const auto& d : departures)
-    (d.verdict == "pass" ? n_pass : d.verdict == "fail" ? n_fail : n_undecided)++;
+    (d.verdict == "pass"         ? n_pass
+     : d.verdict == "fail"       ? n_fail
+     : d.verdict == "incomplete" ? n_incomplete
+                                 : n_undecided)++;
   h << "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
        "<title>deptrack departure report</title>\n<style>"
     << kStyle << "</style>\n<script>" << kScript << "</script></head>\n<body>\n";
   h << "<h1>Departure report</h1>\n<p>" << departures.size() << " departures: " << n_pass
-    << " pass, " << n_fail << " fail, " << n_undecided
-    << " undecided. Tables: <a href=\"summary.csv\">summary.csv</a>, "
+    << " pass, " << n_fail << " fail, " << n_undecided << " undecided, " << n_incomplete
+    << " incomplete (a criterion the track cannot decide). Tables: <a "
+       "href=\"summary.csv\">summary.csv</a>, "
        "<a href=\"summary.json\">summary.json</a>.</p>\n";
 
   h << "<h2>Departures</h2>\n<table><tr><th>id</th><th>first UTC</th><th>runway</th>"
