@@ -19,22 +19,11 @@
 namespace deptrack {
 namespace {
 
-struct CommandRun {
-  int exit_code = -1;  // -1 when the process did not exit normally
-  std::string output;  // stdout and stderr
-};
+using CommandRun = testing::ShellRun;
 
+// deptrack with these arguments; stdout and stderr together.
 CommandRun RunDeptrack(const std::string& args) {
-  const std::string cmd = std::string(DEPTRACK_BINARY) + " " + args + " 2>&1";
-  CommandRun r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
-  return r;
+  return testing::Shell(std::string(DEPTRACK_BINARY) + " " + args + " 2>&1");
 }
 
 std::string Site() { return testing::RepoPath("config/kokc_17r.toml"); }

@@ -190,21 +190,8 @@ std::string ErrorOf(F f) {
   return "";
 }
 
-struct ShellRun {
-  int exit_code = -1;
-  std::string output;
-};
-ShellRun Shell(const std::string& cmd) {
-  ShellRun r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
-  return r;
-}
+using testing::Shell;
+using testing::ShellRun;
 
 // A real PNG: signature, at least `min_bytes`, decodable, `w`×`h`, and
 // not blank (grey-level standard deviation well above zero).

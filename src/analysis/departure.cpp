@@ -87,11 +87,14 @@ class Track {
     double w;  // d = a + w (b − a), clamped to [0, 1]
   };
   Span Between(double d) const {
+    // Track distance never decreases: the first state at or beyond d, by
+    // bisection (the surface check asks at every state).
     const auto& pts = p_.points;
-    size_t i = 1;
-    while (i + 1 < pts.size() && pts[i].track_distance_m < d) ++i;
-    const ProfilePoint& a = pts[i - 1];
-    const ProfilePoint& b = pts[i];
+    const auto it =
+        std::partition_point(pts.begin() + 1, pts.end() - 1,
+                             [d](const ProfilePoint& q) { return q.track_distance_m < d; });
+    const ProfilePoint& b = *it;
+    const ProfilePoint& a = *(it - 1);
     const double span = b.track_distance_m - a.track_distance_m;
     return {a, b, span > 0 ? std::clamp((d - a.track_distance_m) / span, 0.0, 1.0) : 0.0};
   }
@@ -187,6 +190,20 @@ class Builder {
                 : f.margin <= -k ? Verdict::kFail
                                  : Verdict::kUndecided;
   }
+  // A figure measured at a point of the track and its margin over the limit
+  // (σ: the figure's and the limit's own), decided.
+  void SetAt(Figure& f, const Track::At& at, double value, double sigma,
+             double limit_sigma = 0.0) const {
+    f.value = value;
+    f.sigma = sigma;
+    f.margin = f.value - f.limit;
+    f.margin_sigma = std::hypot(f.sigma, limit_sigma);
+    f.at_along_m = at.along_m;
+    f.at_height_m = at.height_m;
+    f.at_t = at.t;
+    f.has_time = true;
+    Decide(f);
+  }
   void SetPoint(Figure& f, const ProfilePoint& q) const {
     f.at_along_m = q.along_m;
     f.at_height_m = q.height_m;
@@ -241,15 +258,7 @@ class Builder {
       f.note = "the track ends before the DER";
     } else {
       const Track::At at = track_.HeightAt(0.0);
-      f.value = at.height_m * u_.per_m;
-      f.sigma = at.sigma_m * u_.per_m;
-      f.margin = f.value - f.limit;
-      f.margin_sigma = f.sigma;
-      f.at_along_m = 0;
-      f.at_height_m = at.height_m;
-      f.at_t = at.t;
-      f.has_time = true;
-      Decide(f);
+      SetAt(f, at, at.height_m * u_.per_m, at.sigma_m * u_.per_m);
     }
     figures_.push_back(f);
   }
@@ -282,15 +291,7 @@ class Builder {
       // (systematic) part of them cancels in a difference, so this bounds it.
       const double g = (end.height_m - h1) / (d2 - d1);
       const double sg = std::hypot(end.sigma_m, s1) / (d2 - d1);
-      f.value = g * u_.gradient_per_unit;
-      f.sigma = sg * u_.gradient_per_unit;
-      f.margin = f.value - f.limit;
-      f.margin_sigma = f.sigma;
-      f.at_along_m = end.along_m;
-      f.at_height_m = end.height_m;
-      f.at_t = end.t;
-      f.has_time = true;
-      Decide(f);
+      SetAt(f, end, g * u_.gradient_per_unit, sg * u_.gradient_per_unit);
     }
     figures_.push_back(f);
   }
@@ -378,17 +379,9 @@ class Builder {
       const double rate = std::max(1e-4, turned / ds);  // deg per m
       const double shift_m = std::min(1000.0, q.sigma_track_deg / rate);
       const double sigma = std::hypot(at.sigma_m, at.gradient * shift_m);
-      f.value = at.height_m * u_.per_m;
-      f.sigma = sigma * u_.per_m;
-      f.margin = f.value - f.limit;
-      f.margin_sigma = f.sigma;
-      f.at_along_m = at.along_m;
-      f.at_height_m = at.height_m;
-      f.at_t = at.t;
-      f.has_time = true;
       f.note = fmt::format("ground track {:.0f}° off the runway's at {} from the DER",
                            o_.turn_heading_change_deg, Nm(d));
-      Decide(f);
+      SetAt(f, at, at.height_m * u_.per_m, sigma * u_.per_m);
       figures_.push_back(f);
       return;
     }
@@ -540,18 +533,11 @@ class Builder {
     } else {
       const Track::At at = track_.HeightAt(dist);
       const double g = (at.height_m - c_.gradient_origin_m) / dist;
-      gr.value = g * u_.gradient_per_unit;
-      gr.sigma = at.sigma_m / dist * u_.gradient_per_unit;
-      gr.margin = gr.value - gr.limit;
-      gr.margin_sigma = std::hypot(gr.sigma, binding ? need_sigma * u_.gradient_per_unit : 0.0);
-      gr.at_along_m = at.along_m;
-      gr.at_height_m = at.height_m;
-      gr.at_t = at.t;
-      gr.has_time = true;
       gr.note = binding ? fmt::format("the obstacle, {} from the DER, needs more than the minimum",
                                       Nm(dist))
                         : "the minimum gradient covers the obstacle";
-      Decide(gr);
+      SetAt(gr, at, g * u_.gradient_per_unit, at.sigma_m / dist * u_.gradient_per_unit,
+            binding ? need_sigma * u_.gradient_per_unit : 0.0);
     }
     figures_.push_back(v);
     figures_.push_back(s);

@@ -1,6 +1,10 @@
 // Test-support library: shared helpers for the unit tests.
 #include "support/support.hpp"
 
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
 #include <fstream>
 #include <stdexcept>
 
@@ -33,6 +37,18 @@ std::string ReadFile(const std::string& path) {
 
 std::string RepoPath(const std::string& relative) {
   return std::string(DEPTRACK_SOURCE_DIR) + "/" + relative;
+}
+
+ShellRun Shell(const std::string& cmd) {
+  ShellRun r;
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
+  const int status = ::pclose(p);
+  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+  return r;
 }
 
 }  // namespace deptrack::testing

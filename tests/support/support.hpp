@@ -24,4 +24,12 @@ std::string ReadFile(const std::string& path);
 // Absolute path of a file in the source tree (config/, tests/data/).
 std::string RepoPath(const std::string& relative);
 
+// A shell command's exit code (-1 when it did not exit normally) and what
+// it wrote to stdout.
+struct ShellRun {
+  int exit_code = -1;
+  std::string output;
+};
+ShellRun Shell(const std::string& cmd);
+
 }  // namespace deptrack::testing
