@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <numbers>
 #include <numeric>
 
@@ -494,10 +495,41 @@ class FixFilter final : public FilterBase {
       p.x = at;
       const LightSelection sel =
           SelectLights(layout_, p, cam_, f.lights, kEdgeMarginPx, assoc_gate);
-      in.model = PredictImage(sel.model, p, cam_, kNoWindow).world;
+      const PredictedImage pi = PredictImage(sel.model, p, cam_, kNoWindow);
+      in.model = pi.world;
       in.image = sel.image;
+      if (a_ == Algorithm::kIII || a_ == Algorithm::kIV) {
+        // The ordered structures cut the lights at fractions of their
+        // number, so the two sets must hold the same lights, merged alike:
+        // keep the pairs of predicted and image lights that are each
+        // other's nearest within the gate (when most lights pair).
+        const auto nearest = [](const std::vector<Eigen::Vector2d>& set, const Eigen::Vector2d& q) {
+          size_t best = 0;
+          double d2 = std::numeric_limits<double>::infinity();
+          for (size_t i = 0; i < set.size(); ++i) {
+            const double d = (set[i] - q).squaredNorm();
+            if (d < d2) {
+              d2 = d;
+              best = i;
+            }
+          }
+          return std::pair<size_t, double>(best, d2);
+        };
+        std::vector<Eigen::Vector3d> model;
+        std::vector<Eigen::Vector2d> image;
+        for (size_t i = 0; i < pi.uv.size() && !sel.image.empty(); ++i) {
+          const auto [j, d2] = nearest(sel.image, pi.uv[i]);
+          if (d2 > assoc_gate * assoc_gate || nearest(pi.uv, sel.image[j]).first != i) continue;
+          model.push_back(pi.world[i]);
+          image.push_back(sel.image[j]);
+        }
+        if (2 * model.size() >= std::min(pi.uv.size(), sel.image.size())) {
+          in.model = std::move(model);
+          in.image = std::move(image);
+        }
+      }
       in.light_weight.clear();
-      for (const Eigen::Vector2d& q : sel.image) {
+      for (const Eigen::Vector2d& q : in.image) {
         size_t i = 0;
         while (i < f.lights.size() && f.lights[i] != q) ++i;
         in.light_weight.push_back(i < weight_of_image.size() ? weight_of_image[i] : 1.0);
@@ -515,9 +547,9 @@ class FixFilter final : public FilterBase {
       // of the image), the nearest light in view moves with the predicted
       // position and the fix only echoes it. Linearised, fix ≈ x + B (x̂ − x):
       // the measurement of x is (I − B) x, with B from central differences
-      // over a light spacing or the prediction's σ, whichever is larger.
+      // over the prediction's σ (where its error lies).
       Eigen::Matrix3d b = Eigen::Matrix3d::Zero();
-      const Eigen::Vector3d min_step(100.0, 20.0, 10.0), max_step(1000.0, 200.0, 100.0);
+      const Eigen::Vector3d min_step(5.0, 1.0, 1.0), max_step(1000.0, 200.0, 100.0);
       for (int i = 0; i < 3; ++i) {
         if (i == 2 && !EstimatesHeight(a_)) continue;  // the altimeter places the model
         const double step =
@@ -538,11 +570,11 @@ class FixFilter final : public FilterBase {
         l.jac.leftCols<3>() = hm;
         return l;
       };
-      // A fix inconsistent with the prediction (beyond the 99.9 % χ² gate)
-      // is an outlier — a light taken for another at the edge of the view —
-      // and is not used; after a second of them in a row the filter
-      // restarts from the fix instead.
-      const double gate = gated_run_ >= kRestartAfterGated ? 0.0 : kGate3;
+      // A fix inconsistent with the prediction (beyond the 99.9 % χ² gate,
+      // where the prediction is within a few pixels) is an outlier — a
+      // light taken for another at the edge of the view — and is not used,
+      // unless a second of them in a row says the prediction is wrong.
+      const double gate = gated_run_ >= kRestartAfterGated || spread > kLinearPx ? 0.0 : kGate3;
       const double d2 = kf::IteratedUpdate(x_, p_, fix->pos, model, fix->cov, gate, 1);
       e = Fill(f);
       if (!std::isfinite(d2)) {
@@ -552,14 +584,6 @@ class FixFilter final : public FilterBase {
         e.note = fmt::format("fix {:.0f} ft from the prediction (χ² {:.0f}): not used",
                              (fix->pos - pred.x).norm(), d2);
       } else {
-        if (gate == 0.0) {
-          // Restart: position from the fix, the velocity kept but uncertain.
-          x_.head<3>() = fix->pos;
-          p_ = InitialCovariance(o_, 6);
-          p_.topLeftCorner<3, 3>() = fix->cov;
-          e = Fill(f);
-          e.note = "restarted from the fix after a second of outliers";
-        }
         gated_run_ = 0;
         e.image_used = true;
       }
