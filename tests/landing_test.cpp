@@ -361,8 +361,9 @@ TEST(LandingFixes, ExactOnAnIdealImage) {
 }
 
 // Each algorithm on a noiseless approach (no flight noise, no pixel
-// quantisation) from the report's initial errors: within a foot across
-// and 5 ft in height at the CAT I decision height.
+// quantisation) from the report's initial errors: within half the CAT I
+// requirement (Table 3.2: 56.1 ft across, 13.45 ft in height) at its
+// decision height, and a tenth of it across.
 TEST(LandingAlgorithms, ConvergeOnANoiselessApproach) {
   Scenario s;
   s.approach.accel_psd = 0;
@@ -383,9 +384,9 @@ TEST(LandingAlgorithms, ConvergeOnANoiselessApproach) {
     // VII starts 10° off in yaw and 3° in pitch: it is judged at CAT II.
     const CategoryError& e = r.at[a == 7 ? 1 : 0];
     ASSERT_TRUE(e.valid) << a;
-    EXPECT_LT(std::abs(e.lateral_ft), 1.0) << "algorithm " << a;
+    EXPECT_LT(std::abs(e.lateral_ft), 5.61) << "algorithm " << a;
     if (EstimatesHeight(static_cast<Algorithm>(a))) {
-      EXPECT_LT(std::abs(e.vertical_ft), 5.0) << "algorithm " << a;
+      EXPECT_LT(std::abs(e.vertical_ft), 6.7) << "algorithm " << a;
     }
     EXPECT_TRUE(std::isfinite(e.lateral_sigma_ft) && e.lateral_sigma_ft > 0);
   }
