@@ -359,6 +359,27 @@ constexpr double kNoWindow = -1e12;
 double RoundingVar(const EstimatorOptions& o) { return o.quantised ? 1.0 / 12.0 : 0.0; }
 double NoiseVar(const EstimatorOptions& o) { return o.pixel_sigma_px * o.pixel_sigma_px + 1e-6; }
 
+// The filter's own check of its measurement noise: the running mean of
+// the innovations' χ² per degree of freedom (about 1 when the modelled
+// noise is the real one). Where it is above 1 — errors the model does not
+// know, such as a rounding error shared by many lights or held for many
+// frames — the measurement covariance is scaled by it, so the σ follow
+// what the innovations show (covariance matching).
+class Consistency {
+ public:
+  double Scale() const { return std::max(1.0, mean_); }
+  void Add(double d2, int dof, double scale) {
+    if (!std::isfinite(d2) || dof <= 0) return;
+    // Per degree of freedom at the unscaled noise; one frame counts at most 100.
+    const double v = std::min(100.0, d2 * scale / dof);
+    mean_ += kWeight * (v - mean_);
+  }
+
+ private:
+  static constexpr double kWeight = 0.05;  // about the last 20 frames
+  double mean_ = 1.0;
+};
+
 class FilterBase : public Estimator {
  protected:
   FilterBase(const std::vector<Light>& layout, const CameraIntrinsics& cam,
@@ -411,6 +432,7 @@ class FilterBase : public Estimator {
   Eigen::MatrixXd p_;
   std::optional<double> t_;
   double frame_dt_ = 0.0;  // the last interval between frames
+  Consistency consistency_;
 };
 
 Eigen::MatrixXd InitialCovariance(const EstimatorOptions& o, Eigen::Index n) {
@@ -498,7 +520,7 @@ class FixFilter final : public FilterBase {
       const PredictedImage pi = PredictImage(sel.model, p, cam_, kNoWindow);
       in.model = pi.world;
       in.image = sel.image;
-      if (a_ == Algorithm::kIII || a_ == Algorithm::kIV) {
+      if (a_ == Algorithm::kIV) {
         // The ordered structures cut the lights at fractions of their
         // number, so the two sets must hold the same lights, merged alike:
         // keep the pairs of predicted and image lights that are each
@@ -575,7 +597,9 @@ class FixFilter final : public FilterBase {
       // light taken for another at the edge of the view — and is not used,
       // unless a second of them in a row says the prediction is wrong.
       const double gate = gated_run_ >= kRestartAfterGated || spread > kLinearPx ? 0.0 : kGate3;
-      const double d2 = kf::IteratedUpdate(x_, p_, fix->pos, model, fix->cov, gate, 1);
+      const double scale = consistency_.Scale();
+      const double d2 = kf::IteratedUpdate(x_, p_, fix->pos, model, scale * fix->cov, gate, 1);
+      consistency_.Add(d2, 3, scale);
       e = Fill(f);
       if (!std::isfinite(d2)) {
         e.note = "the fix's covariance is not positive definite";
@@ -760,7 +784,10 @@ class FeatureFilter final : public FilterBase {
       // linearised χ² says little (the start, from 1000 ft off).
       const double chi2_gate =
           gated_run_ >= kRestartAfterGated || spread > kLinearPx ? 0.0 : chi2_999[rows];
-      const double d2 = kf::IteratedUpdate(x_, p_, z, model, r, chi2_gate, iterations, 1e-3);
+      const double scale = consistency_.Scale();
+      const double d2 =
+          kf::IteratedUpdate(x_, p_, z, model, scale * r, chi2_gate, iterations, 1e-3);
+      consistency_.Add(d2, rows, scale);
       if (std::isfinite(d2) && chi2_gate > 0 && d2 > chi2_gate) {
         ++gated_run_;
         note = fmt::format("image inconsistent with the prediction (χ² {:.0f}): not used", d2);

@@ -42,9 +42,11 @@ std::optional<ReportRow> ReportTable(Algorithm a, double w2) {
   return std::nullopt;
 }
 
-std::array<bool, 4> ReportMeets(Algorithm a) {
+std::array<bool, 4> ReportMeets(Algorithm a, double w2) {
   switch (a) {
+    // Table 7.2 is for w2 = 0; with w2 = 1, Table 4.6 meets no category.
     case Algorithm::kII:
+      if (w2 > 0.5) return {false, false, false, false};
       return {true, true, false, false};
     case Algorithm::kVII:
       return {true, false, false, false};
@@ -143,6 +145,7 @@ Summary MonteCarlo(Algorithm a, const Scenario& s, int runs, std::uint64_t first
   Summary m;
   m.algorithm = a;
   m.w2 = s.estimator.w2;
+  m.iterated = s.estimator.iterated && static_cast<int>(a) >= 5;
   m.runs = runs;
   long frames = 0, idle = 0;
   for (const RunResult& r : results) {
@@ -183,17 +186,17 @@ std::string Label(const Summary& m) {
   std::string name = AlgorithmName(m.algorithm);
   if (m.algorithm == Algorithm::kI || m.algorithm == Algorithm::kII)
     name += fmt::format(" (w1 = 1, w2 = {:g})", m.w2);
+  if (m.iterated) name += " (IEKF)";
   return name;
 }
 
 }  // namespace
 
-std::string FormatSummary(const Summary& m, const Scenario& s) {
+std::string FormatSummary(const Summary& m, const Scenario& /*scenario*/) {
   std::string out;
   const std::optional<ReportRow> rep = ReportTable(m.algorithm, m.w2);
-  out += fmt::format(
-      "Algorithm {}: {} approaches{}; |error| ft at each decision height", Label(m), m.runs,
-      s.estimator.iterated && static_cast<int>(m.algorithm) >= 5 ? ", iterated EKF" : "");
+  out += fmt::format("Algorithm {}: {} approaches; |error| ft at each decision height", Label(m),
+                     m.runs);
   if (rep) out += fmt::format(" (report: Table {})", rep->table);
   out += "\n";
   out +=
@@ -242,7 +245,7 @@ std::string FormatCategoryTable(const std::vector<Summary>& all) {
   out += "\n";
   for (const Summary& m : all) {
     out += fmt::format("  {:<22}", Label(m));
-    const std::array<bool, 4> rep = ReportMeets(m.algorithm);
+    const std::array<bool, 4> rep = ReportMeets(m.algorithm, m.w2);
     for (size_t c = 0; c < 4; ++c) {
       out += fmt::format(
           " {:>11}", fmt::format("{} / {}", m.at[c].meets ? "yes" : "no", rep[c] ? "yes" : "no"));
@@ -262,8 +265,10 @@ std::string SummaryJson(const std::vector<Summary>& all, const Scenario& s) {
   out += "  \"algorithms\": [\n";
   for (size_t i = 0; i < all.size(); ++i) {
     const Summary& m = all[i];
-    out += fmt::format("    {{\"algorithm\": \"{}\", \"w2\": {}, \"runs\": {}, \"categories\": [",
-                       AlgorithmName(m.algorithm), m.w2, m.runs);
+    out += fmt::format(
+        "    {{\"algorithm\": \"{}\", \"w2\": {}, \"iterated\": {}, \"runs\": {}, "
+        "\"categories\": [",
+        AlgorithmName(m.algorithm), m.w2, m.iterated ? "true" : "false", m.runs);
     for (size_t c = 0; c < 4; ++c) {
       const CategoryStats& st = m.at[c];
       const auto num = [](double v) { return std::isfinite(v) ? fmt::format("{}", v) : "null"; };

@@ -53,7 +53,7 @@ struct ReportRow {
   const char* table;
 };
 std::optional<ReportRow> ReportTable(Algorithm a, double w2);
-std::array<bool, 4> ReportMeets(Algorithm a);
+std::array<bool, 4> ReportMeets(Algorithm a, double w2);
 
 struct CategoryError {
   bool valid = false;
@@ -82,6 +82,7 @@ struct CategoryStats {
 struct Summary {
   Algorithm algorithm = Algorithm::kI;
   double w2 = 0.0;
+  bool iterated = false;  // V–VII with the iterated EKF
   int runs = 0;
   std::array<CategoryStats, 4> at;
   double frames_without_update = 0;  // fraction over all runs
