@@ -55,11 +55,7 @@ std::array<bool, 4> ReportMeets(Algorithm a, double w2) {
   }
 }
 
-RunResult RunApproach(Algorithm a, const Scenario& s, std::uint64_t seed, bool keep_track) {
-  ApproachOptions ap = s.approach;
-  if (a == Algorithm::kVII) ap.yaw_deg = s.vii_yaw_deg;
-  const std::vector<Light> layout = BuildLayout(s.lighting);
-  const Approach approach = SimulateApproach(ap, s.sensors, layout, s.camera, seed);
+EstimatorOptions FilterOptionsFor(const Scenario& s) {
   EstimatorOptions eo = s.estimator;
   if (s.filters_match_sensors) {
     eo.pixel_sigma_px = s.sensors.pixel_sigma_px;
@@ -70,6 +66,15 @@ RunResult RunApproach(Algorithm a, const Scenario& s, std::uint64_t seed, bool k
     eo.accel_psd = s.approach.accel_psd;
     eo.angular_accel_psd = s.approach.angular_accel_psd;
   }
+  return eo;
+}
+
+RunResult RunApproach(Algorithm a, const Scenario& s, std::uint64_t seed, bool keep_track) {
+  ApproachOptions ap = s.approach;
+  if (a == Algorithm::kVII) ap.yaw_deg = s.vii_yaw_deg;
+  const std::vector<Light> layout = BuildLayout(s.lighting);
+  const Approach approach = SimulateApproach(ap, s.sensors, layout, s.camera, seed);
+  const EstimatorOptions eo = FilterOptionsFor(s);
   RunResult out;
   if (approach.frames.empty()) return out;
   const TrueState& t0 = *approach.frames.front().truth;

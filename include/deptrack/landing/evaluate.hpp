@@ -70,6 +70,10 @@ struct RunResult {
   std::vector<TrueState> truth;  // likewise
 };
 
+// The filters' options: the scenario's, their noise model following the
+// sensors' and the approach's when `filters_match_sensors`.
+EstimatorOptions FilterOptionsFor(const Scenario& s);
+
 // One approach: simulate it with `seed` and run the algorithm over it.
 RunResult RunApproach(Algorithm a, const Scenario& s, std::uint64_t seed, bool keep_track = false);
 
