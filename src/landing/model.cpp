@@ -343,20 +343,6 @@ PredictedImage PredictImage(const std::vector<Light>& lights, const Pose& pose,
   return out;
 }
 
-std::vector<Eigen::Vector3d> LightsInView(const std::vector<Light>& lights, const Pose& pose,
-                                          const CameraIntrinsics& cam) {
-  std::vector<Eigen::Vector3d> out;
-  const Eigen::Matrix3d r = CameraFromRunway(pose.psi, pose.theta, pose.phi);
-  for (const Light& l : lights) {
-    const Eigen::Vector3d c = r * (l.p - pose.x);
-    if (!(c.x() >= kMinDepthFt)) continue;
-    const Eigen::Vector2d uv(cam.uc + cam.focal_px * c.y() / c.x(),
-                             cam.vc + cam.focal_px * c.z() / c.x());
-    if (OnSensor(cam, uv)) out.push_back(l.p);
-  }
-  return out;
-}
-
 namespace {
 
 // The spread directions of h4, h5, h6 (τ = 0°, 45°, 90°): (sin τ, cos τ).

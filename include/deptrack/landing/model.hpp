@@ -151,11 +151,6 @@ LightSelection SelectLights(const std::vector<Light>& lights, const Pose& pose,
                             const CameraIntrinsics& cam, const std::vector<Eigen::Vector2d>& image,
                             double margin_px, double gate_px);
 
-// The runway-frame positions of the model lights in view at `pose`, one per
-// model light (no merging) — the "adapted model" of algorithms I–IV.
-std::vector<Eigen::Vector3d> LightsInView(const std::vector<Light>& lights, const Pose& pose,
-                                          const CameraIntrinsics& cam);
-
 // The six shape features of eqs. (6.3)–(6.8): mean u, mean v, mean distance
 // from the image origin, and the spreads about the centroid at τ = 0°, 45°
 // and 90° (σ_v, the diagonal, σ_u). Needs at least 2 lights.
