@@ -27,6 +27,17 @@ int CountKind(const std::vector<Light>& ls, LightKind k) {
       std::count_if(ls.begin(), ls.end(), [k](const Light& l) { return l.kind == k; }));
 }
 
+// `p` with its state `c` (x_b, y_b, z_b, ψ, θ, φ) moved by `by`.
+Pose Moved(Pose p, int c, double by) {
+  if (c < 3) {
+    p.x(c) += by;
+  } else {
+    double* angle[] = {&p.psi, &p.theta, &p.phi};
+    *angle[c - 3] += by;
+  }
+  return p;
+}
+
 // A pose on the report's glide path at height h.
 Pose GlidePathPose(double h) {
   Pose p;
@@ -145,17 +156,8 @@ TEST(LandingGeometry, ProjectionAndItsJacobianAgainstFiniteDifferences) {
     ASSERT_TRUE(uv);
     EXPECT_LT((*uv - *Project(p, cam, light)).norm(), 1e-9);
     for (int c = 0; c < 6; ++c) {
-      Pose a = p, b = p;
       const double h = c < 3 ? 1e-4 : 1e-7;
-      if (c < 3) {
-        a.x(c) += h;
-        b.x(c) -= h;
-      } else {
-        double* fa[] = {&a.psi, &a.theta, &a.phi};
-        double* fb[] = {&b.psi, &b.theta, &b.phi};
-        *fa[c - 3] += h;
-        *fb[c - 3] -= h;
-      }
+      const Pose a = Moved(p, c, h), b = Moved(p, c, -h);
       const Eigen::Vector2d fd = (*Project(a, cam, light) - *Project(b, cam, light)) / (2 * h);
       EXPECT_LT((jac.col(c) - fd).norm(), 1e-4 * std::max(1.0, fd.norm())) << "column " << c;
     }
@@ -254,17 +256,8 @@ TEST(LandingFeatures, JacobianAgainstFiniteDifferences) {
     const std::optional<Eigen::MatrixXd> an = FeatureJacobian(uv, jac);
     ASSERT_TRUE(an);
     for (int c = 0; c < 6; ++c) {
-      Pose a = pose, b = pose;
       const double step = c < 3 ? 1e-3 : 1e-6;
-      if (c < 3) {
-        a.x(c) += step;
-        b.x(c) -= step;
-      } else {
-        double* fa[] = {&a.psi, &a.theta, &a.phi};
-        double* fb[] = {&b.psi, &b.theta, &b.phi};
-        *fa[c - 3] += step;
-        *fb[c - 3] -= step;
-      }
+      const Pose a = Moved(pose, c, step), b = Moved(pose, c, -step);
       const Features fd = (features_at(a) - features_at(b)) / (2 * step);
       EXPECT_LT((an->col(c) - fd).norm(), 1e-4 * std::max(1.0, fd.norm()))
           << "h " << h << " column " << c << "\nanalytic " << an->col(c).transpose()

@@ -10,6 +10,7 @@
 #include "core/toml_reader.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
+#include "deptrack/core/json.hpp"
 #include "deptrack/core/markup.hpp"
 #include "deptrack/site/site.hpp"
 #include "io/cells.hpp"
@@ -22,7 +23,7 @@ using nlohmann::ordered_json;
 
 namespace {
 
-ordered_json Num(double v) { return std::isfinite(v) ? ordered_json(v) : ordered_json(nullptr); }
+using json::Number;
 // Rounded for files people read: 1e-3 of the unit is below every σ here.
 ordered_json Round(double v, int digits = 3) {
   if (!std::isfinite(v)) return nullptr;
@@ -183,13 +184,7 @@ std::vector<TrackState> TruthStates(const io::TruthTrack& truth, const geo::Loca
 }
 
 AnalysisOptions AnalysisOptionsFromToml(const std::string& text, const std::string& source_name) {
-  toml::table doc;
-  try {
-    doc = toml::parse(files::StripBom(text), source_name);
-  } catch (const toml::parse_error& e) {
-    throw ConfigError(
-        fmt::format("{}: TOML syntax error: {}", Where(source_name, e.source()), e.description()));
-  }
+  const toml::table doc = ParseTomlConfig(text, source_name);
   for (auto&& [key, node] : doc) {
     if (key.str() != "analysis")
       throw ConfigError(fmt::format("{}: unknown table '{}' (known: [analysis])",
@@ -360,7 +355,7 @@ nlohmann::ordered_json AnalysisJson(const DepartureAnalysis& a, const RunwayGeom
                 {"max_height_ft", Round(top * kFtPerM, 1)},
                 {"max_track_distance_nm", Round(far / kMPerNm, 3)}};
   j["aircraft"] = info.size_m > 0 || !info.aircraft.empty()
-                      ? ordered_json{{"size_m", Num(info.size_m > 0 ? info.size_m : kNaN)},
+                      ? ordered_json{{"size_m", Number(info.size_m > 0 ? info.size_m : kNaN)},
                                      {"type", info.aircraft}}
                       : ordered_json(nullptr);
   const ordered_json result = ResultJson(a);

@@ -18,6 +18,7 @@
 
 #include "core/toml_names.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/files.hpp"
 
 namespace deptrack {
 
@@ -25,6 +26,17 @@ namespace deptrack {
 inline std::string Where(const std::string& file, const toml::source_region& src) {
   return src.begin.line > 0 ? fmt::format("{}:{}:{}", file, src.begin.line, src.begin.column)
                             : file;
+}
+
+// `text` (a byte-order mark skipped) as a TOML document; a syntax error is
+// a ConfigError at "file:line:column".
+inline toml::table ParseTomlConfig(std::string_view text, const std::string& source_name) {
+  try {
+    return toml::parse(files::StripBom(text), source_name);
+  } catch (const toml::parse_error& e) {
+    throw ConfigError(
+        fmt::format("{}: TOML syntax error: {}", Where(source_name, e.source()), e.description()));
+  }
 }
 
 template <typename E>

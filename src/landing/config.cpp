@@ -103,13 +103,7 @@ void ValidateScenario(const Scenario& s, const std::string& source) {
 }
 
 Scenario ScenarioFromToml(const std::string& text, const std::string& source_name) {
-  toml::table doc;
-  try {
-    doc = toml::parse(files::StripBom(text), source_name);
-  } catch (const toml::parse_error& e) {
-    throw ConfigError(
-        fmt::format("{}: TOML syntax error: {}", Where(source_name, e.source()), e.description()));
-  }
+  const toml::table doc = ParseTomlConfig(text, source_name);
   Scenario s;
   static const char* const kTables[] = {"lighting", "light",  "camera", "approach",
                                         "sensors",  "filter", "start"};

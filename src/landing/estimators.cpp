@@ -425,6 +425,41 @@ class FilterBase : public Estimator {
   }
   virtual void PredictExtra(double, const Frame&, Eigen::MatrixXd&, Eigen::MatrixXd&) const {}
 
+  // The prediction's image uncertainty (the largest 1σ of a light, px,
+  // through each light's Jacobian by the first `cols` states) sets the gate
+  // within which an image light near the view's edge follows the nearest
+  // predicted one: 3σ, at least a pixel, at most kMaxGatePx. It also
+  // decides whether the χ² gate applies (Gate).
+  template <typename Jacobians>
+  double AssociationGate(const Jacobians& jac, int cols) {
+    double worst = 0.0;
+    const Eigen::MatrixXd p = p_.topLeftCorner(cols, cols);
+    for (const auto& j : jac) {
+      const Eigen::MatrixXd jj = j.leftCols(cols);
+      const Eigen::MatrixXd s = jj * p * jj.transpose();
+      worst = std::max(worst, std::max(s(0, 0), s(1, 1)));
+    }
+    spread_px_ = std::sqrt(worst);
+    return std::min(1.0 + 3.0 * spread_px_, kMaxGatePx);
+  }
+  // The 99.9 % χ² gate for `dof` measurements; 0 (none) while the
+  // prediction is beyond kLinearPx (the linearised χ² says little there:
+  // the start, from 1000 ft off) and after a second of refused images in a
+  // row (then the prediction is what is wrong).
+  double Gate(int dof) const {
+    static constexpr double kChi2[] = {0,     10.83, 13.82, 16.27, 18.47,
+                                       20.52, 22.46, 24.32, 26.12, 27.88};
+    if (refused_run_ >= kAcceptAfterRefused || spread_px_ > kLinearPx || dof < 1 || dof > 9)
+      return 0.0;
+    return kChi2[dof];
+  }
+  // Whether the update at χ² `d2` was refused by `gate`; counts the run.
+  bool Refused(double d2, double gate) {
+    const bool refused = gate > 0 && d2 > gate;
+    refused_run_ = refused ? refused_run_ + 1 : 0;
+    return refused;
+  }
+
   const std::vector<Light>& layout_;
   CameraIntrinsics cam_;
   EstimatorOptions o_;
@@ -433,6 +468,9 @@ class FilterBase : public Estimator {
   std::optional<double> t_;
   double frame_dt_ = 0.0;  // the last interval between frames
   Consistency consistency_;
+  double spread_px_ = 0.0;  // see AssociationGate
+  int refused_run_ = 0;
+  static constexpr int kAcceptAfterRefused = 10;
 };
 
 Eigen::MatrixXd InitialCovariance(const EstimatorOptions& o, Eigen::Index n) {
@@ -479,13 +517,13 @@ class FixFilter final : public FilterBase {
     in.w2 = o_.w2;
     // Each image light's motion between frames, from where its ray meets
     // the runway plane and the predicted velocity.
+    std::vector<double> weight_of_light(f.lights.size(), 1.0);
     {
       const Eigen::Matrix3d r = CameraFromRunway(f.psi, f.theta, f.phi);
       const double h = std::max(1.0, -pred.x.z());
       const Eigen::Vector3d v = x_.segment<3>(3);
       const double dt = frame_dt_ > 0 ? frame_dt_ : 0.1;
       Eigen::Matrix<double, 2, 6> jac;
-      in.light_weight.assign(f.lights.size(), 1.0);
       for (size_t i = 0; i < f.lights.size(); ++i) {
         const Eigen::Vector3d d =
             r.transpose() * Eigen::Vector3d(1.0, (f.lights[i].x() - cam_.uc) / cam_.focal_px,
@@ -493,7 +531,7 @@ class FixFilter final : public FilterBase {
         if (!(d.z() > 1e-4)) continue;
         const Eigen::Vector3d ground = pred.x + (h / d.z()) * d;
         if (ProjectWithJacobian(pred, cam_, ground, jac)) {
-          in.light_weight[i] = LightWeight((jac.leftCols<3>() * v).norm() * dt);
+          weight_of_light[i] = LightWeight((jac.leftCols<3>() * v).norm() * dt);
         }
       }
     }
@@ -501,17 +539,7 @@ class FixFilter final : public FilterBase {
     // in view there, report §5.1), lights that would share a pixel merged
     // as they are in the image (else the far end of the runway, dozens of
     // lights in a few pixels, weighs differently in the two).
-    double spread = 0.0;
-    {
-      const PredictedImage full = PredictImage(layout_, pred, cam_);
-      for (const Eigen::Matrix<double, 2, 6>& j : full.jac) {
-        const Eigen::Matrix2d s =
-            j.leftCols<3>() * p_.topLeftCorner<3, 3>() * j.leftCols<3>().transpose();
-        spread = std::max(spread, std::sqrt(std::max(s(0, 0), s(1, 1))));
-      }
-    }
-    const double assoc_gate = std::min(1.0 + 3.0 * spread, kMaxGatePx);
-    std::vector<double> weight_of_image = in.light_weight;
+    const double assoc_gate = AssociationGate(PredictImage(layout_, pred, cam_).jac, 3);
     const auto fix_at = [&](const Eigen::Vector3d& at, std::string* why) {
       Pose p = pred;
       p.x = at;
@@ -520,6 +548,7 @@ class FixFilter final : public FilterBase {
       const PredictedImage pi = PredictImage(sel.model, p, cam_, kNoWindow);
       in.model = pi.world;
       in.image = sel.image;
+      std::vector<size_t> index = sel.image_index;  // into f.lights
       if (a_ == Algorithm::kIV) {
         // The ordered structures cut the lights at fractions of their
         // number, so the two sets must hold the same lights, merged alike:
@@ -539,23 +568,22 @@ class FixFilter final : public FilterBase {
         };
         std::vector<Eigen::Vector3d> model;
         std::vector<Eigen::Vector2d> image;
+        std::vector<size_t> paired;
         for (size_t i = 0; i < pi.uv.size() && !sel.image.empty(); ++i) {
           const auto [j, d2] = nearest(sel.image, pi.uv[i]);
           if (d2 > assoc_gate * assoc_gate || nearest(pi.uv, sel.image[j]).first != i) continue;
           model.push_back(pi.world[i]);
           image.push_back(sel.image[j]);
+          paired.push_back(sel.image_index[j]);
         }
         if (2 * model.size() >= std::min(pi.uv.size(), sel.image.size())) {
           in.model = std::move(model);
           in.image = std::move(image);
+          index = std::move(paired);
         }
       }
       in.light_weight.clear();
-      for (const Eigen::Vector2d& q : in.image) {
-        size_t i = 0;
-        while (i < f.lights.size() && f.lights[i] != q) ++i;
-        in.light_weight.push_back(i < weight_of_image.size() ? weight_of_image[i] : 1.0);
-      }
+      for (size_t i : index) in.light_weight.push_back(weight_of_light[i]);
       in.guess = at;
       return PositionFixFor(a_, in, why);
     };
@@ -596,19 +624,17 @@ class FixFilter final : public FilterBase {
       // where the prediction is within a few pixels) is an outlier — a
       // light taken for another at the edge of the view — and is not used,
       // unless a second of them in a row says the prediction is wrong.
-      const double gate = gated_run_ >= kRestartAfterGated || spread > kLinearPx ? 0.0 : kGate3;
       const double scale = consistency_.Scale();
+      const double gate = Gate(3);
       const double d2 = kf::IteratedUpdate(x_, p_, fix->pos, model, scale * fix->cov, gate, 1);
       consistency_.Add(d2, 3, scale);
       e = Fill(f);
       if (!std::isfinite(d2)) {
         e.note = "the fix's covariance is not positive definite";
-      } else if (gate > 0 && d2 > gate) {
-        ++gated_run_;
+      } else if (Refused(d2, gate)) {
         e.note = fmt::format("fix {:.0f} ft from the prediction (χ² {:.0f}): not used",
                              (fix->pos - pred.x).norm(), d2);
       } else {
-        gated_run_ = 0;
         e.image_used = true;
       }
     } else {
@@ -620,10 +646,7 @@ class FixFilter final : public FilterBase {
   }
 
  private:
-  static constexpr double kGate3 = 16.27;  // χ²(3) at 99.9 %
-  static constexpr int kRestartAfterGated = 10;
   Algorithm a_;
-  int gated_run_ = 0;
 };
 
 // Algorithms V–VII: the six image features as the measurement.
@@ -699,16 +722,8 @@ class FeatureFilter final : public FilterBase {
       // The lights compared: the prediction decides which (SelectLights),
       // associating image lights near the edge of the view within 3σ of
       // the prediction's image position (at most kMaxGatePx).
-      double spread = 0.0;
-      {
-        const PredictedImage full = PredictImage(layout_, pose_of(x_), cam_);
-        const std::vector<Eigen::MatrixXd> jac = state_jacobians(full);
-        for (const Eigen::MatrixXd& j : jac) {
-          const Eigen::Matrix2d s = j * p_ * j.transpose();
-          spread = std::max(spread, std::sqrt(std::max(s(0, 0), s(1, 1))));
-        }
-      }
-      const double gate = std::min(1.0 + 3.0 * spread, kMaxGatePx);
+      const double gate = AssociationGate(state_jacobians(PredictImage(layout_, pose_of(x_), cam_)),
+                                          static_cast<int>(n));
       const LightSelection sel =
           SelectLights(layout_, pose_of(x_), cam_, f.lights, kEdgeMarginPx, gate);
       const std::vector<Eigen::Vector2d>& seen = sel.image;
@@ -775,25 +790,17 @@ class FeatureFilter final : public FilterBase {
       const int iterations = o_.iterated ? o_.iterations : 1;
       const Eigen::VectorXd x_before = x_;
       const Eigen::MatrixXd p_before = p_;
-      // As for the fixes: an image inconsistent with the prediction beyond
-      // the 99.9 % χ² gate (a bar of lights taken for another, lights
-      // merged differently) is not used, unless a second of them in a row
-      // says the prediction is what is wrong.
-      const double chi2_999[] = {0, 10.83, 13.82, 16.27, 18.47, 20.52, 22.46, 24.32, 26.12, 27.88};
-      // Only where the prediction is within a few pixels: farther out the
-      // linearised χ² says little (the start, from 1000 ft off).
-      const double chi2_gate =
-          gated_run_ >= kRestartAfterGated || spread > kLinearPx ? 0.0 : chi2_999[rows];
+      // As for the fixes: an image inconsistent with the prediction (a bar
+      // of lights taken for another, lights merged differently) is not used.
+      const double chi2_gate = Gate(rows);
       const double scale = consistency_.Scale();
       const double d2 =
           kf::IteratedUpdate(x_, p_, z, model, scale * r, chi2_gate, iterations, 1e-3);
       consistency_.Add(d2, rows, scale);
-      if (std::isfinite(d2) && chi2_gate > 0 && d2 > chi2_gate) {
-        ++gated_run_;
+      if (std::isfinite(d2) && Refused(d2, chi2_gate)) {
         note = fmt::format("image inconsistent with the prediction (χ² {:.0f}): not used", d2);
       } else if (std::isfinite(d2) && x_.allFinite() && p_.allFinite()) {
         used = with_image;
-        gated_run_ = 0;
       } else {
         x_ = x_before;
         p_ = p_before;
@@ -864,9 +871,7 @@ class FeatureFilter final : public FilterBase {
     return true;
   }
 
-  static constexpr int kRestartAfterGated = 10;
   Algorithm a_;
-  int gated_run_ = 0;
   double phi_ = 0.0;
   bool gps_started_ = false;
   bool first_ = true;

@@ -8,6 +8,8 @@
 #include <numbers>
 #include <thread>
 
+#include "deptrack/core/json.hpp"
+
 namespace deptrack::landing {
 
 const std::array<Category, 4>& Categories() {
@@ -261,36 +263,40 @@ std::string FormatCategoryTable(const std::vector<Summary>& all) {
 }
 
 std::string SummaryJson(const std::vector<Summary>& all, const Scenario& s) {
-  std::string out = "{\n  \"format\": \"deptrack-landing-sim/1\",\n";
-  out += fmt::format(
-      "  \"scenario\": {{\"pixel_sigma_px\": {}, \"missing_fraction\": {}, \"quantise\": {}, "
-      "\"iterated\": {}, \"accel_psd\": {}, \"angular_accel_psd\": {}}},\n",
-      s.sensors.pixel_sigma_px, s.sensors.missing_fraction, s.sensors.quantise ? "true" : "false",
-      s.estimator.iterated ? "true" : "false", s.approach.accel_psd, s.approach.angular_accel_psd);
-  out += "  \"algorithms\": [\n";
-  for (size_t i = 0; i < all.size(); ++i) {
-    const Summary& m = all[i];
-    out += fmt::format(
-        "    {{\"algorithm\": \"{}\", \"w2\": {}, \"iterated\": {}, \"runs\": {}, "
-        "\"categories\": [",
-        AlgorithmName(m.algorithm), m.w2, m.iterated ? "true" : "false", m.runs);
-    for (size_t c = 0; c < 4; ++c) {
+  using nlohmann::ordered_json;
+  ordered_json doc;
+  doc["format"] = "deptrack-landing-sim/1";
+  doc["scenario"] = {{"pixel_sigma_px", s.sensors.pixel_sigma_px},
+                     {"missing_fraction", s.sensors.missing_fraction},
+                     {"quantise", s.sensors.quantise},
+                     {"iterated", s.estimator.iterated},
+                     {"accel_psd", s.approach.accel_psd},
+                     {"angular_accel_psd", s.approach.angular_accel_psd}};
+  ordered_json algorithms = ordered_json::array();
+  for (const Summary& m : all) {
+    const bool height = EstimatesHeight(m.algorithm);
+    ordered_json cats = ordered_json::array();
+    for (size_t c = 0; c < m.at.size(); ++c) {
       const CategoryStats& st = m.at[c];
-      const auto num = [](double v) { return std::isfinite(v) ? fmt::format("{}", v) : "null"; };
-      out += fmt::format(
-          "{}{{\"name\": \"{}\", \"runs\": {}, \"lateral_median_ft\": {}, \"lateral_p95_ft\": {}, "
-          "\"lateral_in_3sigma\": {}, \"vertical_median_ft\": {}, \"vertical_p95_ft\": {}, "
-          "\"vertical_in_3sigma\": {}, \"meets\": {}}}",
-          c ? ", " : "", Categories()[c].name, st.runs, num(st.lateral_median), num(st.lateral_p95),
-          num(st.lateral_cover), EstimatesHeight(m.algorithm) ? num(st.vertical_median) : "null",
-          EstimatesHeight(m.algorithm) ? num(st.vertical_p95) : "null",
-          EstimatesHeight(m.algorithm) ? num(st.vertical_cover) : "null",
-          st.meets ? "true" : "false");
+      const auto vertical = [&](double v) { return height ? json::Number(v) : ordered_json(); };
+      cats.push_back({{"name", Categories()[c].name},
+                      {"runs", st.runs},
+                      {"lateral_median_ft", json::Number(st.lateral_median)},
+                      {"lateral_p95_ft", json::Number(st.lateral_p95)},
+                      {"lateral_in_3sigma", json::Number(st.lateral_cover)},
+                      {"vertical_median_ft", vertical(st.vertical_median)},
+                      {"vertical_p95_ft", vertical(st.vertical_p95)},
+                      {"vertical_in_3sigma", vertical(st.vertical_cover)},
+                      {"meets", st.meets}});
     }
-    out += fmt::format("]}}{}\n", i + 1 < all.size() ? "," : "");
+    algorithms.push_back({{"algorithm", AlgorithmName(m.algorithm)},
+                          {"w2", m.w2},
+                          {"iterated", m.iterated},
+                          {"runs", m.runs},
+                          {"categories", std::move(cats)}});
   }
-  out += "  ]\n}\n";
-  return out;
+  doc["algorithms"] = std::move(algorithms);
+  return doc.dump(2) + "\n";
 }
 
 }  // namespace deptrack::landing

@@ -279,9 +279,11 @@ LightSelection SelectLights(const std::vector<Light>& lights, const Pose& pose,
       near_kept.push_back(kept);
     }
   }
-  for (const Eigen::Vector2d& q : image) {
+  for (size_t k = 0; k < image.size(); ++k) {
+    const Eigen::Vector2d& q = image[k];
     if (InsideWindow(cam, q, margin_px + gate_px)) {
       out.image.push_back(q);
+      out.image_index.push_back(k);
       continue;
     }
     if (!InsideWindow(cam, q, margin_px - gate_px)) continue;
@@ -296,6 +298,7 @@ LightSelection SelectLights(const std::vector<Light>& lights, const Pose& pose,
     }
     if (best < near_uv.size() ? near_kept[best] : InsideWindow(cam, q, margin_px)) {
       out.image.push_back(q);
+      out.image_index.push_back(k);
     }
   }
   return out;

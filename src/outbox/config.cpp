@@ -99,14 +99,7 @@ OutboxOptions ReadOutboxTable(const toml::table& table, const std::string& file,
 OutboxOptions LoadOutboxOptions(const std::string& path) {
   const std::string text =
       files::ReadTextFile(path, "configuration file", files::kMaxConfigBytes, files::Kind::kConfig);
-  toml::table doc;
-  try {
-    doc = toml::parse(text, path);
-  } catch (const toml::parse_error& e) {
-    const auto& b = e.source().begin;
-    throw ConfigError(
-        fmt::format("{}:{}:{}: TOML syntax error: {}", path, b.line, b.column, e.description()));
-  }
+  const toml::table doc = ParseTomlConfig(text, path);
   const toml::node* out = doc.get("outbox");
   if (out == nullptr || !out->is_table())
     throw ConfigError(fmt::format("{}: no [outbox] table", path));

@@ -11,6 +11,7 @@
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
+#include "deptrack/core/json.hpp"
 #include "deptrack/core/markup.hpp"
 #include "deptrack/report/report.hpp"
 
@@ -31,10 +32,6 @@ std::string CsvCell(std::string_view s) {
 
 // Shortest text that reads back as the same double; "" for NaN.
 std::string Number(double v) { return std::isfinite(v) ? fmt::format("{}", v) : ""; }
-
-nlohmann::ordered_json JsonNumber(double v) {
-  return std::isfinite(v) ? nlohmann::ordered_json(v) : nlohmann::ordered_json(nullptr);
-}
 
 std::string Aircraft(const Departure& d) { return d.aircraft_type; }
 
@@ -186,9 +183,9 @@ nlohmann::ordered_json SummaryJson(const std::vector<Departure>& departures) {
     row["undecided"] = d.undecided;
     nlohmann::ordered_json figs = nlohmann::ordered_json::object();
     for (const auto& f : d.figures)
-      figs[f.key] = {{"value", JsonNumber(f.value)},
-                     {"sigma", JsonNumber(f.sigma)},
-                     {"margin", JsonNumber(f.margin)},
+      figs[f.key] = {{"value", json::Number(f.value)},
+                     {"sigma", json::Number(f.sigma)},
+                     {"margin", json::Number(f.margin)},
                      {"verdict", f.verdict}};
     row["figures"] = std::move(figs);
     j["departures"].push_back(std::move(row));

@@ -107,14 +107,7 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
   c.file = path;
   c.text = files::ReadTextFile(path, "service configuration", files::kMaxConfigBytes,
                                files::Kind::kConfig);
-  toml::table doc;
-  try {
-    doc = toml::parse(files::StripBom(c.text), path);
-  } catch (const toml::parse_error& e) {
-    const auto& b = e.source().begin;
-    throw ConfigError(
-        fmt::format("{}:{}:{}: TOML syntax error: {}", path, b.line, b.column, e.description()));
-  }
+  const toml::table doc = ParseTomlConfig(c.text, path);
   for (auto&& [key, node] : doc) {
     static const std::set<std::string, std::less<>> kTables = {
         "service", "hours", "pipeline", "departure", "tracker", "camera", "side_camera", "outbox"};

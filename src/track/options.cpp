@@ -246,14 +246,7 @@ TrackerOptions LoadTrackerOptions(const std::string& path) {
 }
 
 TrackerOptions TrackerOptionsFromText(const std::string& text, const std::string& source_name) {
-  toml::table doc;
-  try {
-    doc = toml::parse(files::StripBom(text), source_name);
-  } catch (const toml::parse_error& e) {
-    const auto& b = e.source().begin;
-    throw ConfigError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_name, b.line, b.column,
-                                  e.description()));
-  }
+  const toml::table doc = ParseTomlConfig(text, source_name);
   const auto* table = doc["tracker"].as_table();
   if (!table) throw ConfigError(source_name + ": no [tracker] table");
   return TrackerOptionsFromToml(*table, source_name);

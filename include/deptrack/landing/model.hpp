@@ -146,6 +146,7 @@ bool InsideWindow(const CameraIntrinsics& cam, const Eigen::Vector2d& uv, double
 struct LightSelection {
   std::vector<Light> model;
   std::vector<Eigen::Vector2d> image;
+  std::vector<size_t> image_index;  // of each kept image light in the input
 };
 LightSelection SelectLights(const std::vector<Light>& lights, const Pose& pose,
                             const CameraIntrinsics& cam, const std::vector<Eigen::Vector2d>& image,
