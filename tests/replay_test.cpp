@@ -102,6 +102,11 @@ TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
   EXPECT_EQ(meta["complete"], false);
   EXPECT_EQ(meta["states"]["smoothed"], r.pipeline.smoothed.size());
   EXPECT_EQ(meta["calibrations"].size(), 2u);
+  // No camera lost a picture: its longest gap is one frame period (the
+  // clip's rate), up to the stamps' rounding.
+  ASSERT_EQ(meta["cameras"].size(), 2u);
+  for (const auto& cam : meta["cameras"])
+    EXPECT_NEAR(cam["longest_gap_s"].get<double>(), 1.0 / 15, 0.002) << cam.dump();
   ASSERT_EQ(meta["files"].size(), 6u);  // the track products and site.toml
   for (const auto& f : meta["files"]) {
     const std::string path = (dep / f["name"].get<std::string>()).string();

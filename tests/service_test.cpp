@@ -631,15 +631,24 @@ void LoseACameraMidDeparture(bool rtsp) {
       nlohmann::json::parse(testing::ReadFile((folders[0] / "departure.json").string()));
   EXPECT_EQ(meta["end"], "tracks-ended") << meta.dump(2);
   EXPECT_GT(meta["states"]["smoothed"].get<int>(), 20) << meta.dump(2);
-  // The window runs to the writing, after the clips ended (each camera's
-  // stream then closed; the RTSP server plays its file again to each new
-  // connection, so that one may close more than once): the lost camera
-  // lost its stream at least once more.
+  // The health window runs to the writing, after both clips ended: each
+  // camera's stream then closed too, and when the restarted camera's clip
+  // ends before or after the departure is written depends on how fast
+  // that camera came back, so the counters say only that the lost camera
+  // was lost. Where in the departure it was lost is its longest gap: the
+  // kill, half a second, the new server's start and the backoff, against
+  // frame periods for the camera that stayed.
   const auto& health = meta["camera_health"];
   EXPECT_GE(health["faults"].get<int>(), 1) << health.dump(2);
-  EXPECT_GE(health["cameras"][lost]["reconnects"].get<int>(),
-            health["cameras"][kept]["reconnects"].get<int>() + 1)
-      << health.dump(2);
+  EXPECT_GE(health["cameras"][lost]["reconnects"].get<int>(), 1) << health.dump(2);
+  const auto gap = [&](std::size_t camera) {
+    for (const auto& c : meta["cameras"])
+      if (c["name"] == health["cameras"][camera]["name"]) return c["longest_gap_s"].get<double>();
+    ADD_FAILURE() << "no observations of camera " << camera << ": " << meta.dump(2);
+    return 0.0;
+  };
+  EXPECT_GT(gap(lost), 1.0) << meta["cameras"].dump(2);
+  EXPECT_LT(gap(kept), gap(lost)) << meta["cameras"].dump(2);
   // Both cameras' observations are in it, from before and after the outage.
   for (const auto& c : meta["cameras"]) EXPECT_GT(c["detections"].get<int>(), 30) << c.dump();
   service.Signal(SIGTERM);

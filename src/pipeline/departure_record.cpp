@@ -3,9 +3,12 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <vector>
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
@@ -31,6 +34,18 @@ ordered_json HashOrNull(const std::string& path) {
     spdlog::warn("{}", e.what());
     return nullptr;
   }
+}
+
+// The longest time between two of a camera's consecutive observations
+// (of any of its hypotheses, coasting included): a camera that lost its
+// stream in the departure shows the outage here. Null with fewer than two.
+ordered_json LongestGapS(std::vector<TimeNs> stamps) {
+  if (stamps.size() < 2) return nullptr;
+  std::sort(stamps.begin(), stamps.end());
+  TimeNs longest = 0;
+  for (std::size_t i = 1; i < stamps.size(); ++i)
+    longest = std::max(longest, stamps[i] - stamps[i - 1]);
+  return std::round(ToSeconds(longest) * 1000.0) / 1000.0;
 }
 
 ordered_json ToJson(const fusion::FilterStats& f) {
@@ -77,16 +92,20 @@ std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o,
   ordered_json cams = ordered_json::array();
   for (const auto& t : d.tracks) {
     std::int64_t det = 0, coast = 0, fused = 0;
+    std::vector<TimeNs> stamps;
+    stamps.reserve(t.obs.size());
     for (const auto& ob : t.obs) {
       det += ob.state == io::DetectionState::kDetected;
       coast += ob.state == io::DetectionState::kCoasting;
       fused += ob.fused == 1;
+      stamps.push_back(ob.t);
     }
     cams.push_back({{"name", t.camera},
                     {"observations", t.obs.size()},
                     {"detections", det},
                     {"coasting", coast},
-                    {"fused", fused}});
+                    {"fused", fused},
+                    {"longest_gap_s", LongestGapS(std::move(stamps))}});
   }
   j["cameras"] = cams;
   j["fusion"] = ToJson(d.fusion_stats);
