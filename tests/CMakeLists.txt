@@ -38,6 +38,24 @@ target_compile_options(deptrack_test_support PRIVATE ${DEPTRACK_WARNINGS})
 target_link_libraries(deptrack_test_support PUBLIC deptrack_lib GTest::gtest deptrack_test_process
                                                    deptrack_test_servers deptrack_powercut_image)
 
+# ctest -j starts the tests of highest COST first. On a clean checkout it
+# has no timings of a previous run and would go in number order, leaving
+# the longest tests (the crash, power-cut and outage tests: up to two
+# minutes each under ASan) for the end with one core idle. These are the
+# executables' summed test times in seconds under ASan (a measured run of
+# ctest; a run's own timings replace them once there are some).
+set(DEPTRACK_TEST_COST_outbox_test 330)
+set(DEPTRACK_TEST_COST_replay_test 170)
+set(DEPTRACK_TEST_COST_service_test 165)
+set(DEPTRACK_TEST_COST_landing_test 110)
+set(DEPTRACK_TEST_COST_archive_test 85)
+set(DEPTRACK_TEST_COST_calib_test 75)
+set(DEPTRACK_TEST_COST_pipeline_test 60)
+set(DEPTRACK_TEST_COST_tracker_silhouette_test 50)
+set(DEPTRACK_TEST_COST_cli_test 45)
+set(DEPTRACK_TEST_COST_landing_image_test 45)
+set(DEPTRACK_TEST_COST_live_source_test 45)
+
 # One test executable per component: tests/<component>_test.cpp.
 file(GLOB DEPTRACK_TEST_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 foreach(test_file ${DEPTRACK_TEST_FILES})
@@ -49,20 +67,24 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
                                                   DEPTRACK_BINARY="$<TARGET_FILE:deptrack>"
                                                   DEPTRACK_POWERCUT_SHIM="$<TARGET_FILE:deptrack_powercut>")
   add_dependencies(${test_name} deptrack deptrack_powercut)
+  set(cost 0)
+  if(DEFINED DEPTRACK_TEST_COST_${test_name})
+    set(cost ${DEPTRACK_TEST_COST_${test_name}})
+  endif()
   # The outbox's crash tests start deptrack a hundred times (slower under
   # ASan on a loaded machine): a wider bound, still a bound.
   if(test_name STREQUAL "outbox_test")
     # lsan_outbox.supp: libcurl's leak of an SFTP connection it tears down
     # after an abandoned transfer (named there).
-    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 COST ${cost}
       ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_outbox.supp")
   elseif(test_name STREQUAL "report_test")
     # lsan_report.supp: fontconfig's font cache, which PLplot's cairo devices
     # fill and nothing frees before a `deptrack report` process exits.
-    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 COST ${cost}
       ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_report.supp")
   else()
-    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 COST ${cost})
   endif()
 endforeach()
 

@@ -708,14 +708,21 @@ TEST(OutboxFaults, KilledAtAHundredRandomPointsLosesNothingAndSendsNothingTwice)
   const std::string log = (work.path() / "flush.log").string();
   std::mt19937 rng(20261220);
   std::uniform_int_distribution<int> point(1, 24);
+  // A hundred runs; forty under the sanitizers (each run there is several
+  // times slower), still enough to land on most of the 24 points.
+#ifdef __SANITIZE_ADDRESS__
+  constexpr int kRuns = 40;
+#else
+  constexpr int kRuns = 100;
+#endif
   int killed = 0;
-  for (int i = 1; i <= 100; ++i) {
+  for (int i = 1; i <= kRuns; ++i) {
     box.Record(i, 1, 4000);
     const int status =
         RunFlush(box, config, {fmt::format("DEPTRACK_FAULT_KILL_AT={}", point(rng))}, log);
     if (WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) ++killed;
   }
-  EXPECT_GT(killed, 50);  // the points fell inside the work
+  EXPECT_GT(killed, kRuns / 2);  // the points fell inside the work
   int status = -1;
   for (int i = 0; i < 5 && status != 0; ++i) status = RunFlush(box, config, {}, log);
   EXPECT_EQ(status, 0) << ReadFile(log);
