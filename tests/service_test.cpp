@@ -576,14 +576,16 @@ void LoseACameraMidDeparture(bool rtsp) {
   const std::string log = (inst.dir.path() / "service.log").string();
   const std::string status = (inst.dir.path() / "data" / "status.json").string();
   const fs::path root = inst.dir.path() / "data" / "departures";
-  // An RTSP camera playing `video` (from its start for each client).
-  const auto rtsp_camera = [&](const std::string& video, const std::string& name) {
+  // An RTSP camera playing `video` (from its start for each client; once
+  // only, then gone, with `once`: a real camera does not show a departure
+  // again, and a replay in the departure's last seconds would draw it out).
+  const auto rtsp_camera = [&](const std::string& video, const std::string& name, bool once) {
     const auto& image = Clip().cals[0].image;
     auto p = std::make_unique<testing::ChildProcess>(
-        std::vector<std::string>{"/usr/bin/python3",
-                                 testing::RepoPath("tests/support/rtsp_server.py"),
-                                 std::to_string(rtsp_port), "cam", "file:" + video,
-                                 std::to_string(image.width), std::to_string(image.height), "15"},
+        std::vector<std::string>{
+            "/usr/bin/python3", testing::RepoPath("tests/support/rtsp_server.py"),
+            std::to_string(rtsp_port), "cam", "file:" + video, std::to_string(image.width),
+            std::to_string(image.height), "15", once ? "once" : ""},
         (inst.dir.path() / (name + ".log")).string());
     EXPECT_TRUE(testing::WaitForTcpPort(rtsp_port, 20)) << "the RTSP server did not start";
     return p;
@@ -592,7 +594,7 @@ void LoseACameraMidDeparture(bool rtsp) {
   // when it connects: its first attempts find both, and their pictures are
   // of the same instant (the stamps are the arrival's).
   std::vector<std::unique_ptr<testing::ChildProcess>> cameras(2);
-  cameras[0] = rtsp ? rtsp_camera(Clip().videos[0], "rtsp") : StartCamera(inst, urls[0], 0);
+  cameras[0] = rtsp ? rtsp_camera(Clip().videos[0], "rtsp", false) : StartCamera(inst, urls[0], 0);
   cameras[1] = StartCamera(inst, urls[1], 1);
   // (Not probed: ffmpeg's server serves one connection.) A first attempt
   // that comes too early fails for both, and both are tried again together.
@@ -616,7 +618,7 @@ void LoseACameraMidDeparture(bool rtsp) {
                           "-c copy {} 2>&1",
                           elapsed, Clip().videos[0], rest));
     ASSERT_EQ(rc, 0) << out;
-    cameras[lost] = rtsp_camera(rest, "rtsp-again");
+    cameras[lost] = rtsp_camera(rest, "rtsp-again", true);
   } else {
     cameras[lost] = StartCamera(inst, urls[lost], lost, elapsed);
   }

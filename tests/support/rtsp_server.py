@@ -6,9 +6,11 @@ changing background), encoded as H.264 or as JPEG, at rtsp://127.0.0.1:PORT/MOUN
 to any number of clients, with RTCP sender reports (the stream's own
 clock). Or, with the codec "file:PATH", an MJPEG AVI file's frames as they
 are, as RTP/JPEG at the file's own rate (a camera playing a rendered
-departure), from its start for each client.
+departure), from its start for each client. With "once" after FPS, a
+file is played once: when it has been sent to its end the server exits,
+as a camera whose departure is over (no client is shown it again).
 
-usage: rtsp_server.py PORT MOUNT h264|mjpeg|file:PATH WIDTH HEIGHT FPS
+usage: rtsp_server.py PORT MOUNT h264|mjpeg|file:PATH WIDTH HEIGHT FPS [once]
 """
 import sys
 
@@ -21,7 +23,11 @@ from gi.repository import GLib, Gst, GstRtspServer  # noqa: E402
 
 def main():
     port, mount, codec, width, height, fps = sys.argv[1:7]
+    once = sys.argv[7:8] == ["once"]
+    if once and not codec.startswith("file:"):
+        sys.exit("once is for file:PATH only")
     Gst.init(None)
+    loop = GLib.MainLoop()
     source = (
         f"videotestsrc is-live=true pattern=ball background-color=0xff405060 "
         f"! video/x-raw,width={width},height={height},framerate={fps}/1"
@@ -52,6 +58,20 @@ def main():
     # A file is played from its start for each client; a test picture is
     # one live stream for all.
     factory.set_shared(not codec.startswith("file:"))
+    if once:
+        # The file's end reaching the payloader: the clip is over; quit
+        # once its last packets are out.
+        def at_end(pad, info):
+            if info.get_event().type == Gst.EventType.EOS:
+                print("the file has been played: exiting", flush=True)
+                GLib.timeout_add(300, loop.quit)
+            return Gst.PadProbeReturn.OK
+
+        def configure(factory, media):
+            pad = media.get_element().get_by_name("pay0").get_static_pad("src")
+            pad.add_probe(Gst.PadProbeType.EVENT_DOWNSTREAM, at_end)
+
+        factory.connect("media-configure", configure)
     server = GstRtspServer.RTSPServer()
     server.set_address("127.0.0.1")
     server.set_service(port)
@@ -59,7 +79,7 @@ def main():
     if server.attach(None) == 0:
         sys.exit(f"cannot listen on port {port}")
     print(f"serving rtsp://127.0.0.1:{port}/{mount} ({codec})", flush=True)
-    GLib.MainLoop().run()
+    loop.run()
 
 
 if __name__ == "__main__":
