@@ -10,6 +10,7 @@
 
 #include "archive/connection.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/core/json.hpp"
 #include "deptrack/core/time.hpp"
 #include "deptrack/video/live_source.hpp"
 
@@ -354,9 +355,7 @@ class SqlCatalogue final : public Catalogue {
 
 bool StartsWith(const std::string& s, std::string_view p) { return s.rfind(p, 0) == 0; }
 
-nlohmann::ordered_json Number(double v) {
-  return std::isfinite(v) ? nlohmann::ordered_json(v) : nlohmann::ordered_json(nullptr);
-}
+using json::Number;
 
 }  // namespace
 

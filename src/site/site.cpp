@@ -17,6 +17,7 @@
 #include <sstream>
 
 #include "core/toml_names.hpp"
+#include "core/toml_reader.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
 
@@ -465,14 +466,7 @@ std::string Site::Validate() const {
 }
 
 Site SiteFromToml(const std::string& text, const std::string& source_name) {
-  toml::table root;
-  try {
-    root = toml::parse(text, source_name);
-  } catch (const toml::parse_error& e) {
-    const auto& b = e.source().begin;
-    throw ConfigError(fmt::format("{}:{}:{}: TOML syntax error: {}", source_name, b.line, b.column,
-                                  e.description()));
-  }
+  const toml::table root = ParseTomlConfig(text, source_name);
   for (auto&& [key, node] : root) {
     static const std::set<std::string_view> kTop = {"site", "point", "runway", "camera",
                                                     "obstacle"};

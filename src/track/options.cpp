@@ -230,19 +230,9 @@ TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::strin
 }
 
 TrackerOptions LoadTrackerOptions(const std::string& path) {
-  toml::table doc;
-  try {
-    doc = toml::parse(files::ReadTextFile(path, "tracker options file", files::kMaxConfigBytes,
-                                          files::Kind::kConfig),
-                      path);
-  } catch (const toml::parse_error& e) {
-    const auto& b = e.source().begin;
-    throw ConfigError(
-        fmt::format("{}:{}:{}: TOML syntax error: {}", path, b.line, b.column, e.description()));
-  }
-  const auto* table = doc["tracker"].as_table();
-  if (!table) throw ConfigError(path + ": no [tracker] table");
-  return TrackerOptionsFromToml(*table, path);
+  return TrackerOptionsFromText(files::ReadTextFile(path, "tracker options file",
+                                                    files::kMaxConfigBytes, files::Kind::kConfig),
+                                path);
 }
 
 TrackerOptions TrackerOptionsFromText(const std::string& text, const std::string& source_name) {
