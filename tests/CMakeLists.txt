@@ -83,6 +83,17 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
     # fill and nothing frees before a `deptrack report` process exits.
     gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 COST ${cost}
       ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_report.supp")
+  elseif(test_name STREQUAL "service_test")
+    # A camera killed mid-departure must be killed while the departure is
+    # in view, and the departure is seen only as fast as the service
+    # tracks it in real time: beside another test's service, cameras and
+    # sanitizer on a 2-core machine it could not keep up (frames dropped
+    # until the clip was nearly over). These two run alone.
+    set(alone "*CameraLostMidDeparture*")
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${alone}"
+      PROPERTIES TIMEOUT 300 COST ${cost})
+    gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${alone}"
+      PROPERTIES TIMEOUT 300 COST ${cost} RUN_SERIAL TRUE)
   else()
     gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 COST ${cost})
   endif()

@@ -125,6 +125,14 @@ const testing::DepartureClip& Clip() {
   return clip;
 }
 
+// Long enough that a camera lost once the departure's states are coming
+// (however late a loaded machine has them: a service that cannot keep up
+// drops the first frames) is lost with the departure still in view.
+const testing::DepartureClip& LongClip() {
+  static const testing::DepartureClip clip(20.0, 0.0);
+  return clip;
+}
+
 TEST(ServiceConfig, CheckConfigPrintsEveryValueInEffect) {
   Installation inst(Clip().cals, {"rtsp://op:s3cret@127.0.0.1:1/x", "http://127.0.0.1:2/b"});
   const auto [rc, out] = Shell(Binary() + " run --check-config --config " + inst.Path());
@@ -417,11 +425,12 @@ nlohmann::json Status(const std::string& path) {
 // clip from `from_s` on (a camera brought back mid-departure resumes where
 // the departure is).
 std::unique_ptr<testing::ChildProcess> StartCamera(const Installation& inst, const std::string& url,
-                                                   std::size_t i, double from_s = 0.0) {
+                                                   std::size_t i, double from_s = 0.0,
+                                                   const testing::DepartureClip& clip = Clip()) {
   return std::make_unique<testing::ChildProcess>(
       std::vector<std::string>{
           "ffmpeg", "-hide_banner", "-loglevel", "error", "-re", "-ss", std::to_string(from_s),
-          "-i", Clip().videos[std::min<std::size_t>(i, 1)], "-c:v", "copy", "-f", "mpjpeg",
+          "-i", clip.videos[std::min<std::size_t>(i, 1)], "-c:v", "copy", "-f", "mpjpeg",
           "-content_type", "multipart/x-mixed-replace;boundary=ffmpeg", "-listen", "1", url},
       (inst.dir.path() / fmt::format("camera{}-{:.0f}.log", i, from_s)).string());
 }
@@ -570,7 +579,8 @@ void LoseACameraMidDeparture(bool rtsp) {
   const int rtsp_port = testing::FreeTcpPort();
   if (rtsp) urls[0] = "rtsp://127.0.0.1:" + std::to_string(rtsp_port) + "/cam";
   const std::size_t lost = rtsp ? 0 : 1, kept = 1 - lost;
-  Installation inst(Clip().cals, urls);
+  const auto& clip = LongClip();
+  Installation inst(clip.cals, urls);
   // Long enough for the camera's outage (kill, backoff, restart).
   inst.Write(ReplaceAll(inst.config, "end_after_s = 3.0", "end_after_s = 6.0"));
   const std::string log = (inst.dir.path() / "service.log").string();
@@ -580,7 +590,7 @@ void LoseACameraMidDeparture(bool rtsp) {
   // only, then gone, with `once`: a real camera does not show a departure
   // again, and a replay in the departure's last seconds would draw it out).
   const auto rtsp_camera = [&](const std::string& video, const std::string& name, bool once) {
-    const auto& image = Clip().cals[0].image;
+    const auto& image = clip.cals[0].image;
     auto p = std::make_unique<testing::ChildProcess>(
         std::vector<std::string>{
             "/usr/bin/python3", testing::RepoPath("tests/support/rtsp_server.py"),
@@ -594,8 +604,9 @@ void LoseACameraMidDeparture(bool rtsp) {
   // when it connects: its first attempts find both, and their pictures are
   // of the same instant (the stamps are the arrival's).
   std::vector<std::unique_ptr<testing::ChildProcess>> cameras(2);
-  cameras[0] = rtsp ? rtsp_camera(Clip().videos[0], "rtsp", false) : StartCamera(inst, urls[0], 0);
-  cameras[1] = StartCamera(inst, urls[1], 1);
+  cameras[0] =
+      rtsp ? rtsp_camera(clip.videos[0], "rtsp", false) : StartCamera(inst, urls[0], 0, 0.0, clip);
+  cameras[1] = StartCamera(inst, urls[1], 1, 0.0, clip);
   // (Not probed: ffmpeg's server serves one connection.) A first attempt
   // that comes too early fails for both, and both are tried again together.
   testing::ChildProcess service({Binary(), "run", "--config", inst.Path()}, log);
@@ -616,11 +627,11 @@ void LoseACameraMidDeparture(bool rtsp) {
     const auto [rc, out] =
         Shell(fmt::format("ffmpeg -hide_banner -loglevel error -ss {:.3f} -i {} "
                           "-c copy {} 2>&1",
-                          elapsed, Clip().videos[0], rest));
+                          elapsed, clip.videos[0], rest));
     ASSERT_EQ(rc, 0) << out;
     cameras[lost] = rtsp_camera(rest, "rtsp-again", true);
   } else {
-    cameras[lost] = StartCamera(inst, urls[lost], lost, elapsed);
+    cameras[lost] = StartCamera(inst, urls[lost], lost, elapsed, clip);
   }
   ASSERT_TRUE(WaitUntil([&] { return DepartureFolders(root).size() == 1; }, 60))
       << testing::ReadFile(log);
@@ -649,7 +660,7 @@ void LoseACameraMidDeparture(bool rtsp) {
     ADD_FAILURE() << "no observations of camera " << camera << ": " << meta.dump(2);
     return 0.0;
   };
-  EXPECT_GT(gap(lost), 1.0) << meta["cameras"].dump(2);
+  EXPECT_GT(gap(lost), 1.0) << meta.dump(2) << testing::ReadFile(log);
   EXPECT_LT(gap(kept), gap(lost)) << meta["cameras"].dump(2);
   // Both cameras' observations are in it, from before and after the outage.
   for (const auto& c : meta["cameras"]) EXPECT_GT(c["detections"].get<int>(), 30) << c.dump();

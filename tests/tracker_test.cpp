@@ -14,6 +14,9 @@
 #include <sstream>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/video/source.hpp"
+#include "deptrack/video/stamps.hpp"
+#include "support/clip.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::track {
@@ -826,6 +829,43 @@ TEST(MultiTracker, TwoObjectsThatBecomeOneEndAsOneTrack) {
   EXPECT_EQ(ids_after.size(), 1u);
   EXPECT_EQ(tracker.tracking(), 1);
   EXPECT_GT(detections_after, 50);
+}
+
+// A live camera's outage, on a rendered departure (the service tests'
+// clip): the stream stops after 2 s and comes back 3 s later with the
+// aircraft 90 px on, the frame numbers running on (the live source numbers
+// what it delivers, not what the camera sent). The track is not lost and
+// nothing from before the outage is taken for the aircraft: every
+// detection after it is on the aircraft, within 2 px, on one track.
+TEST(MultiTracker, FollowsTheAircraftAcrossAStreamBreak) {
+  const testing::DepartureClip clip(8.0, 0.0);
+  std::vector<video::Frame> frames;
+  const auto source = video::OpenVideoFile(clip.videos[1]);
+  while (auto f = source->Next()) frames.push_back(std::move(*f));
+  const auto truth = video::ReadFrameStamps(video::StampsPathFor(clip.videos[1])).value;
+  ASSERT_EQ(truth.size(), frames.size());
+  constexpr std::size_t kBreak = 30, kMissed = 45;
+  MultiTracker tracker({frames[0].plane.cols, frames[0].plane.rows}, TrackerOptions{});
+  std::vector<io::Observation2d> obs;
+  for (std::size_t i = 0; i + kMissed < frames.size(); ++i) {
+    video::Frame f = frames[i < kBreak ? i : i + kMissed];
+    f.index = static_cast<std::int64_t>(i);
+    for (auto& o : tracker.Process(f)) obs.push_back(o);
+  }
+  for (auto& o : tracker.Flush()) obs.push_back(o);
+  std::set<int> tracks_after;
+  int detected_after = 0;
+  for (const auto& o : obs) {
+    if (o.frame <= static_cast<std::int64_t>(kBreak)) continue;  // pairs across the break
+    tracks_after.insert(o.track);
+    if (o.state != io::DetectionState::kDetected) continue;
+    ++detected_after;
+    const auto& t = truth[static_cast<std::size_t>(o.frame) + kMissed].truth;
+    ASSERT_TRUE(t && t->visible) << "frame " << o.frame;
+    EXPECT_LT((o.px - Eigen::Vector2d(t->u_px, t->v_px)).norm(), 2.0) << "frame " << o.frame;
+  }
+  EXPECT_EQ(tracks_after.size(), 1u);
+  EXPECT_GT(detected_after, 40);
 }
 
 }  // namespace

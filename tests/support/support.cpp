@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <stdexcept>
 
@@ -17,6 +18,8 @@ TempDir::TempDir() {
 }
 
 TempDir::~TempDir() {
+  // DEPTRACK_TEST_KEEP=1 keeps the tests' directories, to look at after a failure.
+  if (const char* keep = std::getenv("DEPTRACK_TEST_KEEP"); keep && *keep && *keep != '0') return;
   std::error_code ec;
   std::filesystem::remove_all(path_, ec);
 }
