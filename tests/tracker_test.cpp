@@ -853,9 +853,10 @@ TEST(MultiTracker, FollowsTheAircraftAcrossAStreamBreak) {
     for (auto& o : tracker.Process(f)) obs.push_back(o);
   }
   for (auto& o : tracker.Flush()) obs.push_back(o);
-  std::set<int> tracks_after;
+  std::set<int> tracks_before, tracks_after;
   int detected_after = 0;
   for (const auto& o : obs) {
+    if (o.frame < static_cast<std::int64_t>(kBreak)) tracks_before.insert(o.track);
     if (o.frame <= static_cast<std::int64_t>(kBreak)) continue;  // pairs across the break
     tracks_after.insert(o.track);
     if (o.state != io::DetectionState::kDetected) continue;
@@ -865,6 +866,7 @@ TEST(MultiTracker, FollowsTheAircraftAcrossAStreamBreak) {
     EXPECT_LT((o.px - Eigen::Vector2d(t->u_px, t->v_px)).norm(), 2.0) << "frame " << o.frame;
   }
   EXPECT_EQ(tracks_after.size(), 1u);
+  EXPECT_EQ(tracks_after, tracks_before);  // the track from before goes on
   EXPECT_GT(detected_after, 40);
 }
 
