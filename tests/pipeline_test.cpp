@@ -5,6 +5,7 @@
 // camera cleanly without losing what was tracked.
 #include "deptrack/pipeline/pipeline.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -14,6 +15,9 @@
 #include <mutex>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#include <set>
+#include <stdexcept>
+#include <thread>
 #include <utility>
 
 #include "deptrack/core/error.hpp"
@@ -246,28 +250,137 @@ TEST(Pipeline, ABrokenStreamEndsItsCameraAndKeepsWhatWasTracked) {
   EXPECT_GT(r.tracks[0].obs.size(), 0u);
 }
 
-TEST(Pipeline, AFrameOfTheWrongSizeStopsThatCameraWithoutADeadlock) {
+// Frames of another size than the camera's, now and then among the good
+// ones: each is skipped and counted, the camera goes on, and its track
+// goes on through them.
+TEST(Pipeline, AFrameOfTheWrongSizeIsSkippedAndCountedAndTheCameraGoesOn) {
   const auto& w = TheWorld();
-  auto streams = Streams(200);
-  // The source claims 320x240 but delivers 640x480: the tracker refuses.
-  streams[0].source = std::make_unique<DrawnSource>(w.master, camera::ImageSize{640, 480}, 0, 200);
-  struct Lying final : video::FrameSource {
+  auto streams = Streams(150);
+  struct Spoiling final : video::FrameSource {
     std::unique_ptr<video::FrameSource> inner;
-    std::optional<video::Frame> Next() override { return inner->Next(); }
-    camera::ImageSize size() const override { return {320, 240}; }
+    std::optional<video::Frame> Next() override {
+      auto f = inner->Next();
+      if (f && f->index % 10 == 5) f->plane = cv::Mat(240, 320, CV_8UC1, cv::Scalar(200));
+      return f;
+    }
+    camera::ImageSize size() const override { return inner->size(); }
     std::int64_t expected_frames() const override { return inner->expected_frames(); }
     TimeBase time_base() const override { return TimeBase::kUnixEpoch; }
-    std::string description() const override { return "lying"; }
+    std::string description() const override { return "spoiling"; }
   };
-  auto lying = std::make_unique<Lying>();
-  lying->inner = std::move(streams[0].source);
-  streams[0].source = std::move(lying);
+  auto spoiling = std::make_unique<Spoiling>();
+  spoiling->inner = std::make_unique<DrawnSource>(w.master, w.image, 0, 150);
+  streams[0].source = std::move(spoiling);
   PipelineOptions opts;
   opts.frame_queue_capacity = 2;
   const auto r = RunPipeline(std::move(streams), opts, nullptr);
-  EXPECT_FALSE(r.cameras[0].error.empty());
-  EXPECT_LT(r.cameras[0].frames_read, 200);  // the source was told to stop
-  EXPECT_EQ(r.cameras[1].frames_read, 200);
+  EXPECT_TRUE(r.ok()) << r.cameras[0].error;
+  EXPECT_EQ(r.cameras[0].frames_read, 150);
+  EXPECT_EQ(r.cameras[0].bad_frames, 15);
+  EXPECT_EQ(r.cameras[0].tracker.frames, 135);
+  EXPECT_NE(r.cameras[0].last_fault.find("320x240"), std::string::npos) << r.cameras[0].last_fault;
+  EXPECT_EQ(r.cameras[0].tracker_resets, 0);
+  EXPECT_EQ(r.cameras[1].bad_frames, 0);
+  EXPECT_GT(r.filtered.size(), 150u);  // the pair is still tracked
+}
+
+// Throws where it is told to, once each: the stage's fault.
+struct Faults final : FaultInjection {
+  std::set<std::int64_t> master_frames;  // throw before tracking these master frames
+  std::set<int> fuse_calls;              // ... before these fusion calls (1, 2, ...)
+  double sleep_at_frame_s = 0;           // sleep before master frame 60 (a stuck stage)
+  int fused = 0;
+  void BeforeTrack(int camera, std::int64_t frame) override {
+    if (camera == 0 && frame == 60 && sleep_at_frame_s > 0)
+      std::this_thread::sleep_for(std::chrono::duration<double>(sleep_at_frame_s));
+    if (camera == 0 && master_frames.count(frame))
+      throw std::runtime_error(fmt::format("injected tracker fault at frame {}", frame));
+  }
+  void BeforeFuse(int, TimeNs) override {
+    if (fuse_calls.count(++fused)) throw std::runtime_error("injected fusion fault");
+  }
+};
+
+// A tracker exception resets that camera's tracks, not the camera: the
+// frames after it are tracked by a fresh tracker whose track ids go on
+// after the old one's, the reset is counted, and the pair is fused again.
+TEST(Pipeline, ATrackerExceptionResetsThatCamerasTracksAndTheCameraGoesOn) {
+  auto faults = std::make_shared<Faults>();
+  faults->master_frames = {50, 51};
+  PipelineOptions opts;
+  opts.faults = faults;
+  RecordingSink sink({0.0, 0.1});
+  const auto r = RunPipeline(Streams(150), opts, &sink);
+  EXPECT_TRUE(r.ok()) << r.cameras[0].error;
+  EXPECT_EQ(r.cameras[0].tracker_resets, 2);
+  EXPECT_NE(r.cameras[0].last_fault.find("injected tracker fault at frame 51"), std::string::npos)
+      << r.cameras[0].last_fault;
+  EXPECT_EQ(r.cameras[0].frames_read, 150);
+  EXPECT_EQ(r.cameras[0].tracker.frames, 148);  // all but the two that threw
+  int before = -1, after = -1;  // the largest track id before frame 50, the smallest after 52
+  std::int64_t detected_after = 0;
+  for (const auto& o : r.tracks[0].obs) {
+    if (o.state != io::DetectionState::kDetected) continue;
+    if (o.frame < 50) before = std::max(before, o.track);
+    if (o.frame > 52) {
+      after = after < 0 ? o.track : std::min(after, o.track);
+      ++detected_after;
+    }
+  }
+  ASSERT_GE(before, 0);
+  EXPECT_GT(after, before);  // never the old tracker's ids again
+  EXPECT_GT(detected_after, 60);
+  // The master's detections after the reset reach the filter.
+  std::int64_t fused_after = 0;
+  for (const auto& o : r.tracks[0].obs) fused_after += o.frame > 70 && o.fused == 1;
+  EXPECT_GT(fused_after, 40);
+}
+
+// A fusion exception closes the departure in progress, written with what
+// it had and marked, and the fusion goes on: the aircraft still in view is
+// a second departure from a fresh filter.
+TEST(Pipeline, AFusionExceptionClosesTheDepartureInProgressAndTheFusionGoesOn) {
+  auto faults = std::make_shared<Faults>();
+  faults->fuse_calls = {100};
+  PipelineOptions opts;
+  opts.faults = faults;
+  RecordingSink sink({0.0, 0.1});
+  const auto r = RunPipeline(Streams(150), opts, &sink);
+  EXPECT_EQ(r.fusion_faults, 1);
+  EXPECT_EQ(r.fusion_error, "injected fusion fault");
+  EXPECT_FALSE(r.ok());  // said, not hidden
+  ASSERT_EQ(sink.departures.size(), 2u);
+  EXPECT_EQ(sink.departures[0].end, DepartureEnd::kFusionFault);
+  EXPECT_EQ(sink.departures[0].fault, "injected fusion fault");
+  EXPECT_GT(sink.departures[0].smoothed.size(), 10u);  // what it had is written, smoothed
+  EXPECT_EQ(sink.departures[1].end, DepartureEnd::kStreamEnded);
+  EXPECT_TRUE(sink.departures[1].fault.empty());
+  EXPECT_GT(sink.departures[1].filtered.size(), 50u);
+  EXPECT_GT(sink.departures[1].first_state_t, sink.departures[0].last_state_t);
+}
+
+// A stage busy on one frame for longer than stuck_after_s is stuck while
+// it is, and not after: what the service's watchdog goes by.
+TEST(Pipeline, AStageBusyOnOneItemTooLongIsStuckWhileItIs) {
+  auto faults = std::make_shared<Faults>();
+  faults->sleep_at_frame_s = 1.5;
+  PipelineOptions opts;
+  opts.faults = faults;
+  opts.stuck_after_s = 0.3;
+  Pipeline p(Streams(90), opts, nullptr);
+  p.Start();
+  int most = 0;
+  bool done = false;
+  while (!done) {
+    const auto pr = p.progress();
+    most = std::max(most, pr.stuck_stages);
+    done = pr.stages_running == 0;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const auto r = p.Wait();
+  EXPECT_EQ(most, 1);
+  EXPECT_EQ(p.progress().stuck_stages, 0);
+  EXPECT_EQ(r.cameras[0].frames_read, 90);
 }
 
 TEST(TrackOrder, LeavesOutADetectionNotAfterItsTracksPreviousOneAndForgetsEndedTracks) {

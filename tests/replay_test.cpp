@@ -20,6 +20,7 @@
 
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/hash.hpp"
+#include "deptrack/pipeline/computation.hpp"
 #include "deptrack/sim/render.hpp"
 #include "deptrack/sim/scenario.hpp"
 #include "support/clip.hpp"
@@ -107,7 +108,11 @@ TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
   ASSERT_EQ(meta["cameras"].size(), 2u);
   for (const auto& cam : meta["cameras"])
     EXPECT_NEAR(cam["longest_gap_s"].get<double>(), 1.0 / 15, 0.002) << cam.dump();
-  ASSERT_EQ(meta["files"].size(), 6u);  // the track products and site.toml
+  ASSERT_EQ(meta["files"].size(), 7u);  // the track products, site.toml, configuration.toml
+  // The computation it was made with, whole, to replay it with.
+  EXPECT_EQ(meta["configuration"], "configuration.toml");
+  EXPECT_EQ(ComputationToml(LoadComputation((dep / "configuration.toml").string())),
+            ComputationToml(Computation{}));
   for (const auto& f : meta["files"]) {
     const std::string path = (dep / f["name"].get<std::string>()).string();
     EXPECT_EQ(f["sha256"], hash::Sha256HexOfFile(path)) << path;
@@ -123,6 +128,118 @@ TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
   EXPECT_LT(r.pipeline.smoothed.back().size_m, 1.35 * size);
   EXPECT_GT(r.raw.measured_size_m, 0.9 * size);
   EXPECT_LT(r.raw.measured_size_m, 1.35 * size);
+}
+
+// The departure folders' kept computation, read back by the writer's
+// counterpart: every key of every table, also the ones not at their
+// defaults, and a value out of range refused before anything runs.
+TEST(Replay, TheComputationAFolderKeepsReadsBackAsTheSameComputation) {
+  Computation c;
+  c.fusion.accel_psd = 2.5;
+  c.association.window = 14;
+  c.tracker.frame_gap = 3;
+  c.departure.end_after_s = 4.0;
+  c.sigma.aircraft_type = "737";
+  c.triangulation.apply_clock_offsets = false;
+  c.plane = video::Plane::kRed;
+  const std::string text = ComputationToml(c);
+  testing::TempDir dir;
+  const std::string path = dir.Write("configuration.toml", text);
+  const Computation back = LoadComputation(path);
+  EXPECT_EQ(ComputationToml(back), text);
+  EXPECT_EQ(back.fusion.accel_psd, 2.5);
+  EXPECT_EQ(back.association.window, 14);
+  EXPECT_EQ(back.tracker.frame_gap, 3);
+  EXPECT_EQ(back.departure.end_after_s, 4.0);
+  EXPECT_EQ(back.sigma.aircraft_type, "737");
+  EXPECT_FALSE(back.triangulation.apply_clock_offsets);
+  EXPECT_EQ(back.plane, video::Plane::kRed);
+  // A command line's options replace the file's keys, and only those.
+  const Computation over =
+      LoadComputation(path, toml::table{{"fusion", toml::table{{"gate_chi2", 9.0}}},
+                                        {"sigma", toml::table{{"aircraft_type", "unknown"}}}});
+  EXPECT_EQ(over.fusion.gate_chi2, 9.0);
+  EXPECT_EQ(over.fusion.accel_psd, 2.5);
+  EXPECT_EQ(over.sigma.aircraft_type, "unknown");
+  // Errors name the file, the line and the key.
+  const auto error_of = [&](const std::string& body) {
+    const std::string bad = dir.Write("bad.toml", body);
+    try {
+      LoadComputation(bad);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(error_of("[fusion]\naccel_psd = 1\ngate_chi2 = 0\n")
+                .find("bad.toml:3:13: [fusion]: key 'gate_chi2' must be > 0"),
+            std::string::npos);
+  EXPECT_NE(error_of("[departure]\npreroll_s = -1\n").find("key 'preroll_s' must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of("[fusoin]\n").find("unknown table 'fusoin'"), std::string::npos);
+  // A service configuration's own tables are passed over.
+  EXPECT_EQ(error_of("[service]\nsite = \"x\"\n[[camera]]\nname = \"a\"\n"), "accepted");
+  c.fusion.gate_chi2 = -1;
+  EXPECT_THROW(ComputationToml(c), ConfigError);
+}
+
+struct SmoothedSink final : Sink {
+  void OnObservation(int, const io::Observation2d&) override {}
+  void OnState(const fusion::FusedState&) override {}
+  void OnDeparture(const DepartureSession& d) override {
+    smoothed.insert(smoothed.end(), d.smoothed.begin(), d.smoothed.end());
+  }
+  std::vector<fusion::FusedState> smoothed;
+};
+
+// One pipeline, one computation: the same videos delivered as live cameras
+// deliver them (paced to their stamps, the live flow: frames dropped when a
+// tracker is behind, a silent camera waited for only so long, nothing kept
+// but the departures) give replay's states within a tenth of their σ. The
+// flow's queue and wait are widened so that a slow or loaded machine drops
+// nothing (the test would otherwise measure the machine); what is compared
+// is what is computed.
+TEST(Replay, TheLiveFlowOfTheSameVideosGivesReplaysStatesWithinATenthOfTheirSigma) {
+  const Clip& c = TheClip();
+  const auto replay = RunReplay(c.cals, c.site, c.Options());
+  ASSERT_TRUE(replay.pipeline.ok());
+  ASSERT_GT(replay.pipeline.smoothed.size(), 60u);
+
+  Computation comp;
+  comp.frame_queue_capacity = 512;
+  comp.max_merge_wait = std::chrono::milliseconds(5000);
+  std::vector<std::unique_ptr<video::FrameSource>> sources;
+  for (const auto& v : c.videos) sources.push_back(video::OpenVideoFile(v, {comp.plane, ""}));
+  PipelineSetup setup = SetUpPipeline(comp, c.cals, c.site, std::move(sources), Flow::kLive);
+  EXPECT_EQ(setup.options.frame_policy, OverflowPolicy::kDropOldest);
+  EXPECT_TRUE(setup.options.live);
+  EXPECT_FALSE(setup.options.keep_run_history);
+  ASSERT_NE(setup.options.fusion.systematic, nullptr);  // the σ model, as replay's
+  setup.options.realtime = true;
+  SmoothedSink sink;
+  const PipelineResult live = RunPipeline(std::move(setup.streams), setup.options, &sink);
+  ASSERT_TRUE(live.ok());
+  for (const auto& cam : live.cameras) {
+    ASSERT_EQ(cam.frame_queue.dropped, 0) << cam.name;
+    ASSERT_EQ(cam.late_observations, 0) << cam.name;
+  }
+  std::map<TimeNs, const fusion::FusedState*> by_t;
+  for (const auto& s : sink.smoothed) by_t[s.t] = &s;
+  int matched = 0;
+  double worst = 0;
+  for (const auto& r : replay.pipeline.smoothed) {
+    const auto it = by_t.find(r.t);
+    if (it == by_t.end()) continue;
+    ++matched;
+    for (int k = 0; k < 3; ++k) {
+      const double sigma = std::sqrt(r.p_cov_m2(k, k));
+      worst = std::max(worst, std::abs(it->second->p_enu_m(k) - r.p_enu_m(k)) / sigma);
+      EXPECT_NEAR(std::sqrt(it->second->p_cov_m2(k, k)), sigma, 0.1 * sigma);
+    }
+  }
+  EXPECT_EQ(matched, static_cast<int>(replay.pipeline.smoothed.size()));
+  EXPECT_EQ(sink.smoothed.size(), replay.pipeline.smoothed.size());
+  EXPECT_LE(worst, 0.1);
 }
 
 // A copy of the master clip (and, unless told otherwise, its sidecar) in a
@@ -237,7 +354,7 @@ TEST(Replay, AKillDuringTheWritesLeavesOnlyCompleteFilesAndFolders) {
   };
   const std::vector<std::string> names = {"master_track2d.csv", "remote_track2d.csv", "points.csv",
                                           "filtered.csv",       "smoothed.csv",       "site.toml",
-                                          "departure.json"};
+                                          "configuration.toml", "departure.json"};
   ASSERT_EQ(run(0), 0);
   const auto [finished, partial] = listing();
   ASSERT_EQ(finished.size(), 1u);
@@ -245,7 +362,7 @@ TEST(Replay, AKillDuringTheWritesLeavesOnlyCompleteFilesAndFolders) {
   const fs::path folder = departures / finished.front();
   std::map<std::string, std::string> departure;
   for (const auto& n : names) departure[n] = testing::ReadFile((folder / n).string());
-  // The folder: created (1), seven files of six steps each, synced, renamed,
+  // The folder: created (1), eight files of six steps each, synced, renamed,
   // parent synced.
   const int folder_steps = 1 + 6 * static_cast<int>(names.size()) + 3;
   std::vector<int> folder_kills = {folder_steps - 2, folder_steps - 1};

@@ -86,8 +86,11 @@ TEST(ServiceConfig, EveryShippedServiceConfigurationLoads) {
   EXPECT_EQ(c.hours.start_min, 6 * 60);
   EXPECT_EQ(c.hours.end_min, 21 * 60 + 30);
   EXPECT_EQ(c.site, testing::RepoPath("config/kokc_17r.toml"));  // relative to the file
-  EXPECT_EQ(c.pipeline.frame_policy, pipeline::OverflowPolicy::kDropOldest);
-  EXPECT_FALSE(c.pipeline.keep_run_history);
+  // The computation as replay's defaults have it, but for what the file says.
+  EXPECT_EQ(c.computation.max_merge_wait, std::chrono::milliseconds(200));
+  EXPECT_EQ(c.computation.sigma.aircraft_type, "unknown");
+  EXPECT_TRUE(c.computation.sigma.systematic);
+  EXPECT_TRUE(c.computation.triangulation.apply_clock_offsets);
   EXPECT_EQ(c.effective.find("CHANGE-ME"), std::string::npos);  // the password is not shown
 }
 
@@ -164,6 +167,13 @@ TEST(ServiceConfig, EveryBadConfigurationIsNamedAndExits78) {
       {good + "\n[hours]\nstart = \"25:00\"\n", "'start'"},
       {good + "\n[tracker]\nframe_gapp = 3\n", "frame_gapp"},
       {good + "\n[pipeline]\nmax_merge_wait_ms = 0\n", "max_merge_wait_ms"},
+      {good + "\n[fusion]\ngate_chi2 = -1\n", "key 'gate_chi2' must be > 0"},
+      {good + "\n[fusion]\nmodel = \"jerk\"\n", "'model'"},
+      {good + "\n[association]\nwindow = 2\n", "key 'window' must be >= min_consistent"},
+      {good + "\n[triangulation]\nmethod = \"best\"\n", "'method'"},
+      {good + "\n[sigma]\naircraft_type = \"a380\"\n",
+       "\"a380\" is not \"unknown\" or a known type"},
+      {good + "\n[sigma]\nsystematik = true\n", "unknown key 'systematik'"},
       {replace("name = \"remote\"", "name = \"master\""), "configured twice"},
       {replace("calibration = \"remote.toml\"", "calibration = \"master.toml\""),
        "calibration of camera 'master'"},
@@ -241,12 +251,12 @@ nlohmann::ordered_json SampleStatus() {
     "cameras": [
       {"name": "master", "state": "streaming", "fps": 29.5, "last_frame_age_s": 0.03,
        "frames": 1200, "reconnects": 0, "stalls": 0, "frozen": 0, "failed_connects": 0,
-       "refused": 0, "frames_dropped": 2},
+       "refused": 0, "frames_dropped": 2, "bad_frames": 4, "tracker_resets": 1},
       {"name": "re\"mote", "state": "reconnecting", "fps": 0.0, "last_frame_age_s": null,
        "frames": 0, "reconnects": 3, "stalls": 1, "frozen": 2, "failed_connects": 7,
        "refused": 0, "frames_dropped": 0}],
     "latency_ms": {"p50": 12.5, "p99": 40.0, "samples": 300},
-    "stages_running": 5, "stages_total": 5,
+    "stages_running": 5, "stages_total": 5, "stages_stuck": 1, "fusion_faults": 2,
     "departures": {"today": 4, "total": 9, "last": null},
     "outbox": {"backlog": {"departures_pending": 3, "archives_ready": 1, "bytes_ready": 2048,
                            "departures_failed": 0},
@@ -275,6 +285,11 @@ TEST(HealthMetrics, PrometheusTextCarriesEveryCameraAndTheDepartures) {
            "# TYPE deptrack_outbox_uploaded_archives_total counter",
            "deptrack_outbox_uploaded_archives_total 5",
            "deptrack_stages_running 5",
+           "deptrack_camera_bad_frames_total{camera=\"master\"} 4",
+           "deptrack_camera_tracker_resets_total{camera=\"master\"} 1",
+           "deptrack_stages_stuck 1",
+           "# TYPE deptrack_fusion_faults_total counter",
+           "deptrack_fusion_faults_total 2",
            "deptrack_running 1",
            "deptrack_state_latency_seconds{quantile=\"0.99\"} 0.04",
        })
@@ -516,7 +531,11 @@ TEST(Service, RecordsTheDepartureOnSigtermAndKeepsItsConfigurationOnABadSighup) 
   for (const auto& c : s["cameras"]) {
     EXPECT_EQ(c["state"], "streaming") << c.dump();
     EXPECT_EQ(c["frames_dropped"], 0);
+    EXPECT_EQ(c["bad_frames"], 0);
+    EXPECT_EQ(c["tracker_resets"], 0);
   }
+  EXPECT_EQ(s["fusion_faults"], 0);
+  EXPECT_EQ(s["stages_stuck"], 0);
 
   // The same, and Prometheus text, from the health endpoint.
   httplib::Client client("127.0.0.1", http_port);

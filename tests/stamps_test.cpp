@@ -1,6 +1,10 @@
 // Tests of the video timestamp sidecar (<video>.stamps.csv).
 #include "deptrack/video/stamps.hpp"
 
+#include <random>
+
+#include "deptrack/video/arrival_clock.hpp"
+
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
@@ -262,6 +266,138 @@ TEST_F(VideoFrameCount, MoreStampsThanFramesNamesBothFilesAndCounts) {
   EXPECT_NE(msg.find(stamps + ": 6 frame stamps"), std::string::npos) << msg;
   EXPECT_NE(msg.find(video_ + " has 5 frames"), std::string::npos) << msg;
   EXPECT_NE(msg.find("too many"), std::string::npos) << msg;
+}
+
+// ---------------------------------------------------------------------------
+// The arrival clock: a live camera's stamps without a stream clock.
+
+// A camera's pictures: captured every period from t0 (skipping the listed
+// slots), each arriving after a delay drawn by `delay` (ns, >= 0).
+struct Arrivals {
+  std::vector<TimeNs> capture, arrival;
+};
+template <typename Delay>
+Arrivals Camera(double fps, double seconds, Delay delay, std::vector<int> skipped = {},
+                double drift = 0.0) {
+  Arrivals a;
+  const TimeNs t0 = 1'700'000'000 * kNsPerSecond;
+  const double period_ns = 1e9 / fps * (1 + drift);
+  const int n = static_cast<int>(seconds * fps);
+  for (int k = 0; k < n; ++k) {
+    if (std::find(skipped.begin(), skipped.end(), k) != skipped.end()) continue;
+    const TimeNs c = t0 + static_cast<TimeNs>(k * period_ns);
+    a.capture.push_back(c);
+    a.arrival.push_back(c + delay(k));
+  }
+  // A reader delivers pictures in the order they came, each after the last.
+  for (std::size_t i = 1; i < a.arrival.size(); ++i)
+    a.arrival[i] = std::max(a.arrival[i], a.arrival[i - 1] + 1'000'000);
+  return a;
+}
+
+// The stamps' error against capture + the smallest delay (what the clock
+// can know), over the pictures after the first `skip_first`: RMS and
+// worst, ms; the stamps must increase and never be after the arrival.
+struct StampError {
+  double rms_ms = 0, worst_ms = 0;
+};
+StampError Error(const Arrivals& a, video::ArrivalClock& clock, std::size_t skip_first,
+                 TimeNs floor_delay) {
+  double sum2 = 0, worst = 0;
+  std::size_t n = 0;
+  TimeNs last = 0;
+  for (std::size_t i = 0; i < a.arrival.size(); ++i) {
+    const TimeNs s = clock.Stamp(a.arrival[i]);
+    EXPECT_GT(s, last) << i;
+    EXPECT_LE(s, a.arrival[i]) << i;
+    last = s;
+    if (i < skip_first) continue;
+    const double e = static_cast<double>(s - (a.capture[i] + floor_delay)) / 1e6;
+    sum2 += e * e;
+    worst = std::max(worst, std::abs(e));
+    ++n;
+  }
+  return {std::sqrt(sum2 / static_cast<double>(n)), worst};
+}
+
+// Network jitter: an exponential delay of mean 20 ms on top of 30 ms. The
+// raw arrival is 20 ms RMS off its mean; the clock is within a millisecond
+// or two of capture + the 30 ms floor, and its period is the camera's.
+TEST(ArrivalClock, TakesTheJitterOutOfTheArrivals) {
+  std::mt19937 rng(3);
+  std::exponential_distribution<double> jitter(1.0 / 20e6);
+  const auto a = Camera(25, 60, [&](int) { return 30'000'000 + static_cast<TimeNs>(jitter(rng)); });
+  video::ArrivalClock clock;
+  const StampError e = Error(a, clock, 100, 30'000'000);
+  EXPECT_LT(e.rms_ms, 2.0);
+  EXPECT_LT(e.worst_ms, 6.0);
+  EXPECT_NEAR(clock.period_s(), 0.040, 0.0002);
+  EXPECT_EQ(clock.skipped(), 0);
+}
+
+// A reader that stalls for 0.6 s every 5 s, then takes the waiting
+// pictures one after the other: stamped on the grid, not in a bunch.
+TEST(ArrivalClock, PicturesCollectedInABurstAreNotStampedInABunch) {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<TimeNs> small(0, 3'000'000);
+  const auto a = Camera(30, 60, [&](int k) {
+    const double t = k / 30.0;
+    const double into = std::fmod(t, 5.0);
+    // Pictures captured during the stall wait for its end.
+    const TimeNs wait = into < 0.6 ? static_cast<TimeNs>((0.6 - into) * 1e9) : 0;
+    return 10'000'000 + wait + small(rng);
+  });
+  video::ArrivalClock clock;
+  const StampError e = Error(a, clock, 60, 10'000'000);
+  EXPECT_LT(e.worst_ms, 5.0);
+  EXPECT_LT(e.rms_ms, 2.0);
+  EXPECT_EQ(clock.skipped(), 0);
+}
+
+// A camera that now and then does not send a picture: the slots move on
+// by the pictures missed; only the pictures of the half second before the
+// skip is found are stamped up to a period early.
+TEST(ArrivalClock, PicturesTheCameraSkippedMoveTheSlotsOn) {
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<TimeNs> small(0, 4'000'000);
+  const std::vector<int> skips = {200, 401, 402, 700};
+  const auto a = Camera(25, 40, [&](int) { return 20'000'000 + small(rng); }, skips);
+  video::ArrivalClock clock;
+  std::size_t late_window = 0;
+  double worst_outside = 0;
+  for (std::size_t i = 0; i < a.arrival.size(); ++i) {
+    const TimeNs s = clock.Stamp(a.arrival[i]);
+    const double e = static_cast<double>(s - (a.capture[i] + 20'000'000)) / 1e6;
+    if (i < 50) continue;
+    if (std::abs(e) > 5.0) {
+      ++late_window;
+      EXPECT_GT(e, -2 * 40.0 - 5) << i;  // at most the periods skipped early
+    } else {
+      worst_outside = std::max(worst_outside, std::abs(e));
+    }
+  }
+  EXPECT_EQ(clock.skipped(), 4);
+  EXPECT_LE(late_window, 3u * 14u);  // three skips found, each within 0.5 s + a picture
+  EXPECT_LT(worst_outside, 5.0);
+}
+
+// A camera whose clock runs 0.1 % fast over ten minutes, and a reconnect:
+// the period follows the camera's, and the new connection's grid is its own.
+TEST(ArrivalClock, FollowsTheCamerasRateAndStartsAfreshAfterAReconnect) {
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<TimeNs> small(0, 5'000'000);
+  const auto a = Camera(15, 600, [&](int) { return 40'000'000 + small(rng); }, {}, -0.001);
+  video::ArrivalClock clock;
+  const StampError e = Error(a, clock, 60, 40'000'000);
+  EXPECT_LT(e.worst_ms, 5.0);
+  EXPECT_NEAR(clock.period_s(), 1.0 / 15 * 0.999, 1e-5);
+  clock.Reset();
+  // The same camera 1.234 s later (a fraction of a period off the old grid).
+  Arrivals b = a;
+  for (auto* v : {&b.capture, &b.arrival})
+    for (auto& t : *v) t += 601'234'000'000;
+  const StampError after = Error(b, clock, 60, 40'000'000);
+  EXPECT_LT(after.worst_ms, 5.0);
 }
 
 }  // namespace

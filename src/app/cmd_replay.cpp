@@ -10,12 +10,10 @@
 
 #include "app/checks.hpp"
 #include "app/command.hpp"
+#include "core/toml_reader.hpp"
 #include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/core/error.hpp"
-#include "deptrack/fusion/centroid.hpp"
 #include "deptrack/pipeline/replay.hpp"
-#include "deptrack/sim/aircraft.hpp"
-#include "deptrack/triangulate/systematic.hpp"
 #include "deptrack/video/stamps.hpp"
 
 namespace deptrack::app {
@@ -25,11 +23,12 @@ struct Options {
   std::vector<std::string> calibs;
   std::vector<std::string> videos;  // name=path
   std::string site = std::string(DEPTRACK_SOURCE_DIR) + "/config/kokc_17r.toml";
+  std::string config;
   std::string tracker_config;
   std::string plane = "green";
   std::string out = "out/replay";
   double pixel_sigma_px = 0.5;
-  std::size_t queue_capacity = 16;
+  int queue_capacity = 16;
   bool realtime = false;
   bool progress = false;
   bool no_progress = false;
@@ -37,24 +36,9 @@ struct Options {
   bool configured_start_region = false;
   std::string aircraft_type = "unknown";
   bool no_systematic_sigma = false;
+  CLI::App* app = nullptr;  // which options were given
+  bool Given(const std::string& name) const { return app->get_option(name)->count() > 0; }
 };
-
-// The centroid-offset bound for --aircraft-type: the unknown-type bound (of
-// the size measured from the silhouettes), or the same fractions of the
-// known type's size.
-// What a type's centroid model leaves of the offset (the real aircraft's
-// shape, its bank and the tracker's silhouette differ from the body
-// model): fractions of the type's size.
-constexpr double kModelResidualAlong = 0.015;
-constexpr double kModelResidualAcross = 0.005;
-
-double SizeOf(const sim::AircraftType& t) { return std::max(t.length_m, t.span_m); }
-
-triangulate::CentroidOffset CentroidOffsetFor(const std::string& type) {
-  if (type == "unknown") return triangulate::UnknownTypeCentroidOffset();
-  // ConfigError names the known types.
-  return triangulate::KnownTypeCentroidOffset(SizeOf(sim::AircraftByName(type)));
-}
 
 void PrintProgress(const pipeline::Progress& p) {
   std::string line = "\r";
@@ -71,11 +55,36 @@ void PrintProgress(const pipeline::Progress& p) {
   std::fflush(stderr);
 }
 
+// The options given on the command line, over --config's tables: one
+// reading of the computation, whether it comes from a file or from here.
+toml::table Overrides(const Options& o) {
+  toml::table pipeline, triangulation, sigma;
+  if (o.Given("--plane")) pipeline.insert("plane", o.plane);
+  if (o.Given("--configured-start-region")) pipeline.insert("runway_start_region", false);
+  if (o.Given("--pixel-sigma")) pipeline.insert("pixel_sigma_px", o.pixel_sigma_px);
+  if (o.Given("--queue-capacity")) pipeline.insert("frame_queue_capacity", o.queue_capacity);
+  if (o.Given("--ignore-clock-offset")) triangulation.insert("apply_clock_offsets", false);
+  if (o.Given("--aircraft-type")) sigma.insert("aircraft_type", o.aircraft_type);
+  if (o.Given("--no-systematic-sigma")) sigma.insert("systematic", false);
+  toml::table t{{"pipeline", pipeline}, {"triangulation", triangulation}, {"sigma", sigma}};
+  if (!o.tracker_config.empty()) {
+    const toml::table file =
+        ParseTomlConfig(files::ReadTextFile(o.tracker_config, "tracker options file",
+                                            files::kMaxConfigBytes, files::Kind::kConfig),
+                        o.tracker_config);
+    const toml::table* tracker = file.get_as<toml::table>("tracker");
+    if (tracker == nullptr) throw ConfigError(o.tracker_config + ": no [tracker] table");
+    t.insert("tracker", *tracker);
+  }
+  return t;
+}
+
 int Run(const Options& o) {
   pipeline::ReplayOptions ro;
   std::vector<files::NamedPath> inputs;
   AddPaths(inputs, "--calib", o.calibs);
   AddPaths(inputs, "--site", {o.site});
+  AddPaths(inputs, "--config", {o.config});
   AddPaths(inputs, "--tracker-config", {o.tracker_config});
   for (const std::string& spec : o.videos) {
     auto [name, path] = SplitNamePath(spec, "--video");
@@ -95,41 +104,10 @@ int Run(const Options& o) {
   const site::Site site = site::LoadSite(o.site);
   for (size_t i = 0; i < cals.size(); ++i)
     calib::CheckCalibrationAgainstSite(cals[i], o.calibs[i], site);
-  if (!o.tracker_config.empty()) ro.tracker = track::LoadTrackerOptions(o.tracker_config);
-  ro.plane = video::ParsePlane(o.plane, "--plane");
-  ro.runway_start_region = !o.configured_start_region;
-  ro.pipeline.realtime = o.realtime;
-  ro.pipeline.pixel_sigma_px = o.pixel_sigma_px;
-  ro.pipeline.frame_queue_capacity = o.queue_capacity;
-  ro.triangulation.pixel_sigma_px = o.pixel_sigma_px;
-  ro.triangulation.apply_clock_offsets = !o.ignore_clock_offset;
-  ro.triangulation.centroid_offset = CentroidOffsetFor(o.aircraft_type);
-  ro.triangulation.systematic_uncertainty = !o.no_systematic_sigma;
-  // A known type: the fused states are moved onto the reference point by
-  // the type's centroid model, and only the model's residual is bounded.
-  triangulate::CentroidOffset fused_offset = ro.triangulation.centroid_offset;
-  if (o.aircraft_type != "unknown") {
-    const sim::AircraftType type = sim::AircraftByName(o.aircraft_type);
-    ro.pipeline.fusion.centroid_model = std::make_shared<const fusion::CentroidModel>(type);
-    fused_offset = {kModelResidualAlong, kModelResidualAcross, SizeOf(type)};
-  }
-  if (!o.no_systematic_sigma) {
-    ro.pipeline.fusion.systematic =
-        std::make_shared<const triangulate::SystematicModel>(cals, fused_offset);
-    for (int i = 0; i < ro.pipeline.fusion.systematic->size(); ++i) {
-      if (!ro.pipeline.fusion.systematic->FullCovariance(i)) {
-        spdlog::warn(
-            "calibration '{}' has no [covariance] table: its [sigma] diagonal is used "
-            "(correlations ignored)",
-            ro.pipeline.fusion.systematic->name(i));
-      }
-    }
-  }
+  ro.computation = pipeline::LoadComputation(o.config, Overrides(o));
+  ro.realtime = o.realtime;
   ro.out_dir = o.out;
   ro.calibration_files = o.calibs;
-  if (!o.tracker_config.empty())
-    ro.configuration = files::ReadTextFile(o.tracker_config, "tracker configuration",
-                                           files::kMaxConfigBytes, files::Kind::kConfig);
   const bool show = o.progress || (!o.no_progress && isatty(STDERR_FILENO));
   const auto r = pipeline::RunReplay(
       cals, site, ro,
@@ -154,15 +132,22 @@ const bool kRegistered = RegisterCommand(
     "replay", "Track a departure in recorded videos (2-D tracks, raw, filtered, smoothed 3-D)",
     [](CLI::App& sub) {
       auto o = std::make_shared<Options>();
+      o->app = &sub;
       sub.add_option("--calib", o->calibs, "Calibration file (TOML), once per camera")->required();
       sub.add_option("--video", o->videos,
                      "NAME=PATH of a camera's video (stamps in PATH.stamps.csv), once per camera")
           ->required();
       sub.add_option("--site", o->site, "Site file")->capture_default_str();
+      sub.add_option("--config", o->config,
+                     "The computation's tables ([pipeline], [tracker], [association], [fusion], "
+                     "[triangulation], [departure], [sigma]) from a departure folder's "
+                     "configuration.toml or a service configuration; the options below replace "
+                     "its keys where given");
       sub.add_option("--tracker-config", o->tracker_config,
                      "TOML file with a [tracker] table (config/tracker.toml)");
       sub.add_option("--plane", o->plane, "Image plane the tracker uses: green, red, blue, gray")
-          ->capture_default_str();
+          ->capture_default_str()
+          ->check(CLI::IsMember({"green", "red", "blue", "gray"}));
       sub.add_option("--pixel-sigma", o->pixel_sigma_px, "Centroid noise σ, pixels")
           ->capture_default_str()
           ->check(checks::Real({0, 100, true, false}, "px"));

@@ -39,6 +39,18 @@ inline toml::table ParseTomlConfig(std::string_view text, const std::string& sou
   }
 }
 
+// doc's table `name`, or null when absent; ConfigError at its place when
+// `name` is there but not a table.
+inline const toml::table* SubTable(const toml::table& doc, std::string_view name,
+                                   const std::string& file) {
+  const toml::node* n = doc.get(name);
+  if (n == nullptr) return nullptr;
+  if (!n->is_table())
+    throw ConfigError(fmt::format("{}: '{}' must be a table [{}], not {}", Where(file, n->source()),
+                                  name, name, TomlTypeName(*n)));
+  return n->as_table();
+}
+
 template <typename E>
 using EnumNames = std::initializer_list<std::pair<std::string_view, E>>;
 
@@ -148,6 +160,16 @@ class TomlOptionReader {
   }
   [[noreturn]] void Fail(const toml::source_region& src, const std::string& message) const {
     throw ConfigError(fmt::format("{}: [{}]: {}", Where(file_, src), name_, message));
+  }
+  // An options struct's Validate() message, which starts with the field's
+  // name (after `prefix`, e.g. "departure."): at that key's line, as
+  // "key 'field' must ...". Nothing when `why` is empty.
+  void Check(const std::string& why, std::string_view prefix = {}) const {
+    if (why.empty()) return;
+    std::string rest = why;
+    if (!prefix.empty() && rest.rfind(prefix, 0) == 0) rest = rest.substr(prefix.size());
+    const std::string key = rest.substr(0, rest.find(' '));
+    FailAt(key, "key '" + key + "'" + rest.substr(key.size()));
   }
   // At the key's line when the file sets it, else at the table's.
   [[noreturn]] void FailAt(std::string_view key, const std::string& message) const {

@@ -111,6 +111,7 @@ std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o,
   j["fusion"] = ToJson(d.fusion_stats);
   j["association"] = ToJson(d.association_stats);
   j["states"] = {{"filtered", d.filtered.size()}, {"smoothed", d.smoothed.size()}};
+  j["fault"] = d.fault.empty() ? ordered_json(nullptr) : ordered_json(d.fault);
   j["smoother_error"] =
       d.smoother_error.empty() ? ordered_json(nullptr) : ordered_json(d.smoother_error);
   j["raw_points"] = {{"rows", raw.summary.rows}, {"points", raw.summary.points}};

@@ -95,6 +95,48 @@ void Add(fusion::FilterStats& sum, const fusion::FilterStats& s) {
   sum.discarded += s.discarded;
 }
 
+void Add(track::TrackerStats& sum, const track::TrackerStats& s) {
+  sum.frames += s.frames;
+  sum.detections += s.detections;
+  sum.coasted += s.coasted;
+  sum.tracks_started += s.tracks_started;
+  sum.tracks_dropped += s.tracks_dropped;
+  sum.rejected_candidates += s.rejected_candidates;
+  sum.illumination_skips += s.illumination_skips;
+  sum.silhouette_detections += s.silhouette_detections;
+  sum.background_candidates += s.background_candidates;
+}
+
+// When a stage took up the item it is busy with (monotonic ns; 0: idle,
+// waiting for its input). Written by the stage, read by progress().
+class BusySince {
+ public:
+  void Begin() { since_.store(MonotonicNs()); }
+  void End() { since_.store(0); }
+  bool StuckFor(std::int64_t limit_ns) const {
+    const std::int64_t t = since_.load();
+    return t != 0 && MonotonicNs() - t > limit_ns;
+  }
+
+ private:
+  std::atomic<std::int64_t> since_{0};
+};
+
+// Why a frame cannot be tracked, or nothing: another size or type than the
+// camera's, or not after the previous frame.
+std::optional<std::string> BadFrame(const video::Frame& f, camera::ImageSize size,
+                                    std::int64_t last_index, TimeNs last_utc) {
+  if (f.plane.cols != size.width || f.plane.rows != size.height)
+    return fmt::format("frame {} is {}x{}, not the camera's {}x{}", f.index, f.plane.cols,
+                       f.plane.rows, size.width, size.height);
+  if (f.plane.type() != CV_8UC1)
+    return fmt::format("frame {} is not an 8-bit single-plane image", f.index);
+  if (f.index <= last_index)
+    return fmt::format("frame {} does not come after frame {}", f.index, last_index);
+  if (f.utc <= last_utc) return fmt::format("frame {}'s stamp is not after the last", f.index);
+  return std::nullopt;
+}
+
 void Add(fusion::AssociationStats& sum, const fusion::AssociationStats& s) {
   sum.offered += s.offered;
   sum.passed += s.passed;
@@ -117,6 +159,8 @@ std::string_view ToString(DepartureEnd e) {
       return "too-long";
     case DepartureEnd::kStreamEnded:
       return "stream-ended";
+    case DepartureEnd::kFusionFault:
+      return "fusion-fault";
   }
   return "?";
 }
@@ -136,6 +180,7 @@ std::string PipelineOptions::Validate() const {
   if (output_queue_capacity == 0) return "output_queue_capacity must be at least 1";
   if (!(pixel_sigma_px > 0)) return "pixel_sigma_px must be > 0";
   if (max_merge_wait.count() < 0) return "max_merge_wait must be >= 0";
+  if (!(stuck_after_s > 0) || !std::isfinite(stuck_after_s)) return "stuck_after_s must be > 0";
   if (const auto why = association.Validate(); !why.empty()) return "association: " + why;
   if (const auto why = departure.Validate(); !why.empty()) return why;
   return fusion.Validate();
@@ -153,10 +198,18 @@ struct Pipeline::Impl {
   // atomics are also read by progress().
   struct Camera {
     CameraStream stream;
+    int index = 0;  // in the pipeline's order
     std::unique_ptr<track::MultiTracker> tracker;
     std::unique_ptr<BoundedQueue<video::Frame>> frames;
     std::unique_ptr<BoundedQueue<io::Observation2d>> observations;
     std::atomic<std::int64_t> frames_read{0};
+    std::atomic<std::int64_t> bad_frames{0}, tracker_resets{0};
+    BusySince tracking;                // the tracker stage's
+    track::TrackerStats past_tracker;  // of the trackers reset before this one
+    // Added to the ids of the tracker's tracks: a reset tracker's ids go on
+    // after its predecessor's, so the fusion never mixes the two.
+    int track_id_offset = 0;
+    int max_track_id = -1;  // as offset
     std::atomic<bool> stop_source{false};
     std::int64_t expected_frames = -1;
     double source_busy_s = 0, tracker_busy_s = 0;
@@ -194,6 +247,14 @@ struct Pipeline::Impl {
   std::atomic<int> departures{0};  // handed to the sink (writer thread)
   std::atomic<bool> done{false};
   std::atomic<int> stages_running{0};
+  BusySince fusing, writing;
+  std::atomic<std::int64_t> fusion_faults{0};
+  mutable std::mutex fault_mutex;
+  std::string last_fault;  // the last fault of any stage
+  void Fault(const std::string& where, const std::string& what) {
+    const std::lock_guard lock(fault_mutex);
+    last_fault = where + ": " + what;
+  }
   LatencyWindow latency;
   std::int64_t pending_frame_mono_ns = 0;  // fusion thread: the pending state's frame
   bool started = false, joined = false;
@@ -240,8 +301,41 @@ struct Pipeline::Impl {
     c.frames->Close();
   }
 
+  // Releases what the tracker gives, its track ids moved past any reset
+  // tracker's.
+  void Release(Camera& c, std::vector<io::Observation2d>& released) {
+    for (auto& obs : released) {
+      if (obs.track >= 0) {
+        obs.track += c.track_id_offset;
+        c.max_track_id = std::max(c.max_track_id, obs.track);
+      }
+    }
+  }
+
+  // A tracker exception: its tracks are over; a fresh tracker goes on.
+  void ResetTracker(Camera& c, const std::string& what) {
+    const std::int64_t n = c.tracker_resets.fetch_add(1) + 1;
+    if (n == 1 || n % 100 == 0)
+      spdlog::error("{}: tracker fault (reset {}): {}; its tracks start afresh", c.stream.name, n,
+                    what);
+    Fault(c.stream.name, what);
+    std::vector<io::Observation2d> held;
+    try {
+      held = c.tracker->Flush();
+    } catch (const std::exception&) {
+      held.clear();  // what it held is lost with it
+    }
+    Release(c, held);
+    for (auto& obs : held) c.observations->Push(std::move(obs));
+    Add(c.past_tracker, c.tracker->stats());
+    c.tracker = std::make_unique<track::MultiTracker>(c.stream.source->size(), c.stream.tracker);
+    c.track_id_offset = c.max_track_id + 1;
+  }
+
   void TrackerLoop(Camera& c) {
     bool failed = false;
+    std::int64_t last_index = std::numeric_limits<std::int64_t>::min();
+    TimeNs last_utc = std::numeric_limits<TimeNs>::min();
     const TimeNs tick = FromSeconds(options.departure.tick_s);
     TimeNs last_sent = std::numeric_limits<TimeNs>::min();
     // Live: the last frame's stamp (as the tracker's watermark) and arrival.
@@ -268,7 +362,9 @@ struct Pipeline::Impl {
         const std::int64_t silent_ns = MonotonicNs() - last_frame_mono_ns;
         if (silent_ns < std::chrono::duration_cast<std::chrono::nanoseconds>(silence).count())
           continue;
-        for (auto& obs : c.tracker->Flush()) {
+        auto held = c.tracker->Flush();
+        Release(c, held);
+        for (auto& obs : held) {
           last_sent = std::max(last_sent, obs.t);
           c.observations->Push(std::move(obs));
         }
@@ -283,13 +379,25 @@ struct Pipeline::Impl {
         continue;
       }
       if (failed) continue;  // drain, so the source never blocks on us
+      if (auto why = BadFrame(*frame, c.stream.source->size(), last_index, last_utc)) {
+        const std::int64_t n = c.bad_frames.fetch_add(1) + 1;
+        if (n == 1 || n % 100 == 0)
+          spdlog::warn("{}: skipped ({} so far): {}", c.stream.name, n, *why);
+        Fault(c.stream.name, *why);
+        continue;
+      }
+      last_index = frame->index;
+      last_utc = frame->utc;
       last_frame_mono_ns = frame->mono_ns;
       arrivals[static_cast<std::size_t>(frame->index) % arrivals.size()] = {frame->index,
                                                                             frame->mono_ns};
       try {
+        c.tracking.Begin();
+        if (options.faults) options.faults->BeforeTrack(c.index, frame->index);
         const auto t0 = Clock::now();
         auto released = c.tracker->Process(*frame);
         c.tracker_busy_s += SecondsSince(t0);
+        Release(c, released);
         for (auto& obs : released) {
           last_sent = std::max(last_sent, obs.t);
           if (obs.frame >= 0) {
@@ -311,14 +419,25 @@ struct Pipeline::Impl {
           c.observations->Push(std::move(mark));
         }
       } catch (const std::exception& e) {
-        c.tracker_error = e.what();
-        spdlog::error("{}: {}", c.stream.name, e.what());
-        failed = true;
-        c.stop_source.store(true);
+        try {
+          ResetTracker(c, e.what());
+        } catch (const std::exception& fatal) {  // a tracker that cannot be made again
+          c.tracker_error = fatal.what();
+          spdlog::error("{}: {}", c.stream.name, fatal.what());
+          failed = true;
+          c.stop_source.store(true);
+        }
       }
+      c.tracking.End();
     }
     // What was measured before an error is still delivered.
-    for (auto& obs : c.tracker->Flush()) c.observations->Push(std::move(obs));
+    try {
+      auto held = c.tracker->Flush();
+      Release(c, held);
+      for (auto& obs : held) c.observations->Push(std::move(obs));
+    } catch (const std::exception& e) {
+      Fault(c.stream.name, e.what());
+    }
     c.observations->Close();
   }
 
@@ -368,7 +487,27 @@ struct Pipeline::Impl {
     output->Push(state);
   }
 
-  void CloseDeparture(DepartureEnd why, std::optional<fusion::FusedState>& pending) {
+  // A fusion exception: the departure in progress is closed with what it
+  // had, marked; without one the filter and selector start afresh.
+  void FusionFault(const std::string& what, std::optional<fusion::FusedState>& pending) {
+    const std::int64_t n = fusion_faults.fetch_add(1) + 1;
+    if (fusion_error.empty()) fusion_error = what;
+    Fault("fusion", what);
+    spdlog::error("fusion fault ({} so far): {}; {}", n, what,
+                  open ? "the departure in progress is closed and written" : "it starts afresh");
+    if (open) {
+      CloseDeparture(DepartureEnd::kFusionFault, pending, what);
+      return;
+    }
+    pending.reset();
+    Add(past_filter_stats, filter->stats());
+    if (selector) Add(past_association_stats, selector->stats());
+    past_states += static_cast<std::int64_t>(filter->Filtered().size());
+    MakeFusion();
+  }
+
+  void CloseDeparture(DepartureEnd why, std::optional<fusion::FusedState>& pending,
+                      std::string fault = {}) {
     if (pending) {
       EmitState(*pending);
       pending.reset();
@@ -377,14 +516,13 @@ struct Pipeline::Impl {
     auto d = std::make_shared<DepartureSession>(std::move(*open));
     open.reset();
     d->end = why;
+    d->fault = std::move(fault);
     d->filtered = filter->Filtered();
-    if (fusion_error.empty()) {
-      try {
-        d->smoothed = filter->Smoothed();
-      } catch (const std::exception& e) {
-        d->smoother_error = e.what();
-        spdlog::error("departure {}: smoother: {}", d->number, e.what());
-      }
+    try {
+      d->smoothed = filter->Smoothed();
+    } catch (const std::exception& e) {
+      d->smoother_error = e.what();
+      spdlog::error("departure {}: smoother: {}", d->number, e.what());
     }
     d->fusion_stats = filter->stats();
     if (selector) d->association_stats = selector->stats();
@@ -456,17 +594,29 @@ struct Pipeline::Impl {
     const TimeNs end_after = FromSeconds(options.departure.end_after_s);
     const TimeNs max_length = FromSeconds(options.departure.max_length_s);
     std::optional<fusion::FusedState> pending;  // emitted once its time is complete
-    bool fusion_failed = false;
     while (auto item = merge.Next()) {
+      fusing.Begin();
+      Step(*item, pending, end_after, max_length);
+      fusing.End();
+    }
+    CloseDeparture(DepartureEnd::kStreamEnded, pending);
+    output->Close();
+  }
+
+  // One merged observation through the fusion stage.
+  void Step(OrderedMerge<io::Observation2d>::Item& merged,
+            std::optional<fusion::FusedState>& pending, TimeNs end_after, TimeNs max_length) {
+    auto* item = &merged;
+    {
       const int next = item->input;
       io::Observation2d obs = std::move(item->value);
       const TimeNs t = item->t;
       if (item->late) {  // only after a live camera was given up on: recorded, not fused
-        if (IsTick(obs)) continue;
+        if (IsTick(obs)) return;
         ++cams[next]->late;
         obs.fused = 0;
         Forward(next, t, std::move(obs));
-        continue;
+        return;
       }
       if (open && t - last_new_state_t > end_after) {
         CloseDeparture(DepartureEnd::kTracksEnded, pending);
@@ -480,7 +630,7 @@ struct Pipeline::Impl {
         EmitState(*pending);
         pending.reset();
       }
-      if (IsTick(obs)) continue;
+      if (IsTick(obs)) return;
       bool in_track_order = true;
       if (obs.state == io::DetectionState::kDetected) {
         in_track_order = cams[next]->order.Accept(obs.track, t);
@@ -489,21 +639,22 @@ struct Pipeline::Impl {
           obs.fused = 0;
         }
       }
-      if (!fusion_failed && in_track_order && obs.state == io::DetectionState::kDetected) {
+      if (in_track_order && obs.state == io::DetectionState::kDetected) {
+        const auto t0 = Clock::now();
         try {
-          const auto t0 = Clock::now();
+          if (options.faults) options.faults->BeforeFuse(next, t);
           obs.fused = Fuse(next, t, obs, pending) ? 1 : 0;
-          fusion_busy_s += SecondsSince(t0);
         } catch (const std::exception& e) {
-          fusion_error = e.what();
-          spdlog::error("fusion: {}", e.what());
-          fusion_failed = true;
+          obs.fused = 0;
+          Forward(next, t, std::move(obs));  // recorded with the departure it closes
+          FusionFault(e.what(), pending);
+          fusion_busy_s += SecondsSince(t0);
+          return;
         }
+        fusion_busy_s += SecondsSince(t0);
       }
       Forward(next, t, std::move(obs));
     }
-    CloseDeparture(DepartureEnd::kStreamEnded, pending);
-    output->Close();
   }
 
   template <typename F>
@@ -519,6 +670,15 @@ struct Pipeline::Impl {
 
   void WriterLoop() {
     while (auto item = output->Pop()) {
+      writing.Begin();
+      Write(*item);
+      writing.End();
+    }
+  }
+
+  void Write(OutputItem& item_ref) {
+    auto* item = &item_ref;
+    {
       if (auto* o = std::get_if<ObservationItem>(&*item)) {
         if (options.keep_run_history) cams[o->camera]->track.obs.push_back(o->obs);
         CallSink([&] { sink->OnObservation(o->camera, o->obs); });
@@ -572,6 +732,7 @@ Pipeline::Pipeline(std::vector<CameraStream> streams, const PipelineOptions& opt
     if (!s.source) throw ConfigError(fmt::format("pipeline: camera '{}' has no source", s.name));
     if (!s.camera) throw ConfigError(fmt::format("pipeline: camera '{}' has no model", s.name));
     auto c = std::make_unique<Impl::Camera>();
+    c->index = static_cast<int>(impl_->cams.size());
     c->tracker = std::make_unique<track::MultiTracker>(s.source->size(), s.tracker);
     c->frames = std::make_unique<BoundedQueue<video::Frame>>(options.frame_queue_capacity,
                                                              options.frame_policy);
@@ -645,7 +806,10 @@ PipelineResult Pipeline::Wait() {
     rep.expected_frames = c->expected_frames;
     rep.frame_queue = c->frames->counters();
     rep.observation_queue = c->observations->counters();
-    rep.tracker = c->tracker->stats();
+    rep.tracker = c->past_tracker;
+    Add(rep.tracker, c->tracker->stats());
+    rep.bad_frames = c->bad_frames.load();
+    rep.tracker_resets = c->tracker_resets.load();
     rep.late_observations = c->late;
     rep.unordered_in_track = c->unordered_in_track;
     rep.source_busy_s = c->source_busy_s;
@@ -658,6 +822,12 @@ PipelineResult Pipeline::Wait() {
   r.smoothed = std::move(im.run_smoothed);
   r.departures = im.departures.load();
   r.fusion_error = im.fusion_error;
+  r.fusion_faults = im.fusion_faults.load();
+  for (auto& rep : r.cameras) {
+    const std::lock_guard lock(im.fault_mutex);
+    if (rep.bad_frames + rep.tracker_resets > 0 && im.last_fault.rfind(rep.name + ": ", 0) == 0)
+      rep.last_fault = im.last_fault.substr(rep.name.size() + 2);
+  }
   if (r.fusion_error.empty() && !im.first_smoother_error.empty())
     r.fusion_error = "smoother: " + im.first_smoother_error;
   r.fusion_stats = im.past_filter_stats;
@@ -679,7 +849,18 @@ Progress Pipeline::progress() const {
     p.frames_read.push_back(c->frames_read.load());
     p.expected_frames.push_back(c->expected_frames);
     p.frames_dropped.push_back(c->frames->counters().dropped);
+    p.bad_frames.push_back(c->bad_frames.load());
+    p.tracker_resets.push_back(c->tracker_resets.load());
   }
+  p.fusion_faults = impl_->fusion_faults.load();
+  {
+    const std::lock_guard lock(impl_->fault_mutex);
+    p.last_fault = impl_->last_fault;
+  }
+  const auto limit = static_cast<std::int64_t>(impl_->options.stuck_after_s * 1e9);
+  for (const auto& c : impl_->cams) p.stuck_stages += c->tracking.StuckFor(limit) ? 1 : 0;
+  p.stuck_stages += impl_->fusing.StuckFor(limit) ? 1 : 0;
+  p.stuck_stages += impl_->writing.StuckFor(limit) ? 1 : 0;
   std::tie(p.latency_p50_ms, p.latency_p99_ms, p.latency_samples) = impl_->latency.Quantiles();
   p.stages_running = impl_->stages_running.load();
   p.stages_total = static_cast<int>(2 + 2 * impl_->cams.size());

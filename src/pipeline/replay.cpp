@@ -12,7 +12,6 @@
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
 #include "deptrack/fusion/output.hpp"
-#include "deptrack/track/start_region.hpp"
 
 namespace deptrack::pipeline {
 
@@ -23,9 +22,9 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
     throw ConfigError("replay needs the videos of at least two cameras");
   std::map<std::string, const camera::CameraCalibration*> by_name;
   for (const auto& c : calibrations) by_name[c.name] = &c;
+  const triangulate::JobOptions raw_options = RawTriangulationOptions(options.computation);
   std::set<std::string> seen;
-  std::vector<std::unique_ptr<camera::Camera>> models;
-  std::vector<CameraStream> streams;
+  std::vector<std::unique_ptr<video::FrameSource>> sources;
   std::vector<camera::CameraCalibration> used;
   std::vector<std::string> used_files;  // where each came from, when known
   for (const auto& v : options.videos) {
@@ -37,37 +36,25 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
       throw ConfigError(fmt::format("camera '{}' has two videos", v.camera));
     const auto& cal = *it->second;
     if (const double d = triangulate::OriginMismatchM(cal, site);
-        d > options.triangulation.max_origin_mismatch_m)
+        d > raw_options.max_origin_mismatch_m)
       throw ConfigError(fmt::format(
           "calibration of '{}' is in an ENU frame {:.3f} m from the site's origin", cal.name, d));
-    CameraStream s;
-    s.name = v.camera;
-    s.source = video::OpenVideoFile(v.path, {options.plane, v.stamps});
-    const auto size = s.source->size();
+    auto source = video::OpenVideoFile(v.path, {options.computation.plane, v.stamps});
+    const auto size = source->size();
     if (size.width != cal.image.width || size.height != cal.image.height)
       throw InputError(fmt::format("{}: frames are {}x{} but camera '{}' is calibrated for {}x{}",
                                    v.path, size.width, size.height, cal.name, cal.image.width,
                                    cal.image.height));
-    models.push_back(cal.MakeCamera());
-    s.camera = models.back().get();
-    s.clock_offset_s = options.triangulation.apply_clock_offsets ? cal.fit.clock_offset_s : 0.0;
-    s.tracker = options.tracker;
-    if (options.runway_start_region) {
-      bool applied = false;
-      s.tracker =
-          track::WithRunwayStartRegion(options.tracker, *s.camera, size, site.Runway(), &applied);
-      if (!applied)
-        spdlog::warn(
-            "camera '{}' does not see the runway corridor; its track search starts in "
-            "the configured region",
-            cal.name);
-    }
-    streams.push_back(std::move(s));
+    sources.push_back(std::move(source));
     used.push_back(cal);
     const auto index = static_cast<std::size_t>(&cal - calibrations.data());
     used_files.push_back(index < options.calibration_files.size() ? options.calibration_files[index]
                                                                   : std::string());
   }
+  PipelineSetup setup =
+      SetUpPipeline(options.computation, used, site, std::move(sources), Flow::kReplay);
+  setup.options.realtime = options.realtime;
+  for (const auto& w : setup.warnings) spdlog::warn("{}", w);
 
   ReplayResult r;
   std::unique_ptr<DepartureRecorder> recorder;
@@ -78,12 +65,12 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
     ro.site_file = site.source;
     ro.calibrations = used;
     ro.calibration_files = used_files;
-    ro.triangulation = options.triangulation;
-    ro.configuration = options.configuration;
+    ro.triangulation = raw_options;
+    ro.configuration = ComputationToml(options.computation);
     recorder = std::make_unique<DepartureRecorder>(std::move(ro));
   }
   {
-    Pipeline p(std::move(streams), options.pipeline, recorder.get());
+    Pipeline p(std::move(setup.streams), setup.options, recorder.get());
     p.Start();
     if (on_progress) {
       // The pipeline's threads do the work; this one only reports.
@@ -103,7 +90,7 @@ ReplayResult RunReplay(const std::vector<camera::CameraCalibration>& calibration
   }
   if (recorder) r.departure_folders = recorder->folders();
 
-  r.raw = RawPoints(used, r.pipeline.tracks, site, options.triangulation);
+  r.raw = RawPoints(used, r.pipeline.tracks, site, raw_options);
   if (!options.out_dir.empty()) {
     for (const auto& name : WriteTrackProducts(
              [&](std::string_view n) { return options.out_dir + "/" + std::string(n); },

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
@@ -20,11 +21,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const EnumNames<video::Plane> kPlaneNames = {{"green", video::Plane::kGreen},
-                                             {"red", video::Plane::kRed},
-                                             {"blue", video::Plane::kBlue},
-                                             {"gray", video::Plane::kGray}};
-
 // "HH:MM" → minutes after midnight.
 int ParseClock(const TomlOptionReader& r, std::string_view key, const std::string& text) {
   int h = -1, m = -1;
@@ -35,16 +31,6 @@ int ParseClock(const TomlOptionReader& r, std::string_view key, const std::strin
     r.FailAt(key, fmt::format("key '{}' = \"{}\" is not a time of day \"HH:MM\" (00:00 to 24:00)",
                               key, text));
   return h * 60 + m;
-}
-
-const toml::table* SubTable(const toml::table& doc, std::string_view name,
-                            const std::string& file) {
-  const toml::node* n = doc.get(name);
-  if (n == nullptr) return nullptr;
-  if (!n->is_table())
-    throw ConfigError(fmt::format("{}: '{}' must be a table [{}], not {}", Where(file, n->source()),
-                                  name, name, TomlTypeName(*n)));
-  return n->as_table();
 }
 
 // The keys of a live camera's connection, common to [[camera]] and
@@ -91,11 +77,7 @@ SideCameraConfig ReadSideCamera(const toml::table& t, const std::string& path,
   s.plane = video::Plane::kGray;  // only its frozen-picture check looks at it
   if (const auto why = s.Validate(); !why.empty()) r.Fail(t.source(), why);
   b.name = s.name;
-  if (const auto why = b.Validate(); !why.empty()) {
-    // "frames_before must be ..." → at that key's line, "key 'frames_before' must be ...".
-    const std::string key = why.substr(0, why.find(' '));
-    r.FailAt(key, "key '" + key + "'" + why.substr(key.size()));
-  }
+  r.Check(b.Validate());
   echo.insert_or_assign("url", video::RedactUrl(s.url));
   return c;
 }
@@ -109,13 +91,15 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
                                files::Kind::kConfig);
   const toml::table doc = ParseTomlConfig(c.text, path);
   for (auto&& [key, node] : doc) {
-    static const std::set<std::string, std::less<>> kTables = {
-        "service", "hours", "pipeline", "departure", "tracker", "camera", "side_camera", "outbox"};
-    if (!kTables.count(key.str()))
-      throw ConfigError(
-          fmt::format("{}: unknown table '{}' (known: [service], [hours], [pipeline], [departure], "
-                      "[tracker], [[camera]], [side_camera], [outbox])",
-                      Where(path, key.source()), key.str()));
+    static const std::set<std::string, std::less<>> kOwn = {"service", "hours", "camera",
+                                                            "side_camera", "outbox"};
+    const auto& computation = pipeline::ComputationTables();
+    if (!kOwn.count(key.str()) &&
+        std::find(computation.begin(), computation.end(), key.str()) == computation.end())
+      throw ConfigError(fmt::format(
+          "{}: unknown table '{}' (known: [service], [hours], [[camera]], [side_camera], "
+          "[outbox], [{}])",
+          Where(path, key.source()), key.str(), fmt::join(computation, "], [")));
   }
   toml::table effective;
   const toml::table empty;
@@ -175,55 +159,9 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
     }
     effective.insert("hours", std::move(echo));
   }
-  {  // [pipeline]
-    const toml::table* t = SubTable(doc, "pipeline", path);
-    TomlOptionReader r(t ? *t : empty, path, "pipeline");
-    toml::table echo;
-    r.EchoTo(&echo);
-    auto& p = c.pipeline;
-    p.frame_policy = pipeline::OverflowPolicy::kDropOldest;
-    p.max_merge_wait = std::chrono::milliseconds(200);
-    p.keep_run_history = false;
-    p.live = true;
-    int queue = static_cast<int>(p.frame_queue_capacity);
-    int wait_ms = static_cast<int>(p.max_merge_wait.count());
-    r.Enum("plane", c.plane, kPlaneNames);
-    r.Bool("runway_start_region", c.runway_start_region);
-    r.Int("frame_queue_capacity", queue);
-    r.Int("max_merge_wait_ms", wait_ms);
-    r.Number("pixel_sigma_px", p.pixel_sigma_px);
-    r.RejectUnknown();
-    if (queue < 1 || queue > 1024)
-      r.FailAt("frame_queue_capacity", "key 'frame_queue_capacity' must be in [1, 1024]");
-    if (wait_ms < 1 || wait_ms > 10000)
-      r.FailAt("max_merge_wait_ms",
-               "key 'max_merge_wait_ms' must be in [1, 10000] (live cameras must not be waited for "
-               "without end)");
-    p.frame_queue_capacity = static_cast<std::size_t>(queue);
-    p.max_merge_wait = std::chrono::milliseconds(wait_ms);
-    if (!(p.pixel_sigma_px > 0 && p.pixel_sigma_px <= 100))
-      r.FailAt("pixel_sigma_px", "key 'pixel_sigma_px' must be in (0, 100]");
-    effective.insert("pipeline", std::move(echo));
-  }
-  {  // [departure]
-    const toml::table* t = SubTable(doc, "departure", path);
-    TomlOptionReader r(t ? *t : empty, path, "departure");
-    toml::table echo;
-    r.EchoTo(&echo);
-    auto& d = c.pipeline.departure;
-    r.Number("end_after_s", d.end_after_s);
-    r.Number("max_length_s", d.max_length_s);
-    r.Number("preroll_s", d.preroll_s);
-    r.RejectUnknown();
-    if (const auto why = d.Validate(); !why.empty()) r.Fail(r.source(), why);
-    effective.insert("departure", std::move(echo));
-  }
-  {  // [tracker]
-    const toml::table* t = SubTable(doc, "tracker", path);
-    toml::table echo;
-    c.tracker = track::TrackerOptionsFromToml(t ? *t : empty, path, &echo);
-    effective.insert("tracker", std::move(echo));
-  }
+  // [pipeline], [tracker], [association], [fusion], [triangulation],
+  // [departure], [sigma]: what is computed, read as replay reads it.
+  c.computation = pipeline::ReadComputation(doc, path, &effective);
   {  // [[camera]]
     const toml::node* n = doc.get("camera");
     if (n == nullptr || !n->is_array_of_tables())
@@ -249,7 +187,7 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
         r.Fail(t.source(), fmt::format("camera '{}': key 'url' is required", s.name));
       if (cc.calibration.empty())
         r.Fail(t.source(), fmt::format("camera '{}': key 'calibration' is required", s.name));
-      s.plane = c.plane;
+      s.plane = c.computation.plane;
       s.size = {1, 1};  // checked here with a placeholder; the calibration's replaces it
       if (const auto why = s.Validate(); !why.empty())
         r.Fail(t.source(), fmt::format("camera '{}': {}", s.name, why));

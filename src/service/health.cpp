@@ -75,6 +75,11 @@ std::string PrometheusText(const ordered_json& status) {
        MetricType::Counter},
       {"frames_dropped", "camera_frames_dropped_total",
        "Frames dropped because the tracker's queue was full", MetricType::Counter},
+      {"bad_frames", "camera_bad_frames_total",
+       "Frames skipped: another size or type than the camera's, or out of order",
+       MetricType::Counter},
+      {"tracker_resets", "camera_tracker_resets_total",
+       "Tracker exceptions: the camera's tracks were reset", MetricType::Counter},
   };
   const auto cams = status.find("cameras");
   if (cams != status.end() && cams->is_array() && !cams->empty()) {
@@ -122,6 +127,10 @@ std::string PrometheusText(const ordered_json& status) {
   single("stages_running", "Pipeline stages whose thread is running", MetricType::Gauge,
          Number(status, "stages_running"));
   single("stages_total", "Pipeline stages", MetricType::Gauge, Number(status, "stages_total"));
+  single("stages_stuck", "Pipeline stages busy on one item for too long (the watchdog is not fed)",
+         MetricType::Gauge, Number(status, "stages_stuck"));
+  single("fusion_faults_total", "Fusion exceptions (each closed the departure in progress)",
+         MetricType::Counter, Number(status, "fusion_faults"));
   single("running", "1 while the cameras are being tracked (inside operating hours)",
          MetricType::Gauge, status.value("state", "") == "running" ? 1.0 : 0.0);
 

@@ -21,7 +21,6 @@
 #include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/service/config.hpp"
 #include "deptrack/service/health.hpp"
-#include "deptrack/track/start_region.hpp"
 
 namespace deptrack::service {
 namespace {
@@ -114,6 +113,12 @@ std::int64_t Dropped(const Link& l, const pipeline::Progress& p) {
   return l.stream < 0 ? 0 : p.frames_dropped[static_cast<std::size_t>(l.stream)];
 }
 
+// A stereo link's count from the pipeline's progress (the side camera is
+// not tracked: 0).
+std::int64_t Of(const Link& l, const std::vector<std::int64_t>& per_stream) {
+  return l.stream < 0 ? 0 : per_stream[static_cast<std::size_t>(l.stream)];
+}
+
 // The cameras' health since the previous departure was written (or the
 // cameras started): the window that holds this departure.
 ordered_json HealthSinceLast(Running& r) {
@@ -154,24 +159,18 @@ ordered_json HealthSinceLast(Running& r) {
 
 std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally, outbox::Outbox* out) {
   auto r = std::make_unique<Running>();
-  std::vector<pipeline::CameraStream> streams;
+  std::vector<std::unique_ptr<video::FrameSource>> sources;
   for (std::size_t i = 0; i < s.config.cameras.size(); ++i) {
     const auto& cc = s.config.cameras[i];
-    const auto& cal = s.calibrations[i];
-    pipeline::CameraStream st;
-    st.name = cc.source.name;
-    r->models.push_back(cal.MakeCamera());
-    st.camera = r->models.back().get();
-    st.clock_offset_s = cal.fit.clock_offset_s;
-    st.tracker = s.config.tracker;
-    if (s.config.runway_start_region)
-      st.tracker =
-          track::WithRunwayStartRegion(s.config.tracker, *st.camera, cal.image, s.site.Runway());
     auto src = std::make_unique<video::LiveSource>(cc.source);
     r->links.push_back({cc.source.name, src.get(), static_cast<int>(i)});
-    st.source = std::move(src);
-    streams.push_back(std::move(st));
+    sources.push_back(std::move(src));
   }
+  // The same wiring as replay's: one computation.
+  pipeline::PipelineSetup setup = pipeline::SetUpPipeline(
+      s.config.computation, s.calibrations, s.site, std::move(sources), pipeline::Flow::kLive);
+  for (const auto& w : setup.warnings) spdlog::warn("{}", w);
+  r->models = std::move(setup.models);
   if (const auto& sc = s.config.side_camera) {
     auto src = std::make_unique<video::LiveSource>(sc->source);
     r->links.push_back({sc->source.name, src.get(), -1});
@@ -184,7 +183,8 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally, outbox::Outb
   ro.site_file = s.config.site;
   ro.calibrations = s.calibrations;
   for (const auto& c : s.config.cameras) ro.calibration_files.push_back(c.calibration);
-  ro.configuration = s.config.text;
+  ro.triangulation = pipeline::RawTriangulationOptions(s.config.computation);
+  ro.configuration = pipeline::ComputationToml(s.config.computation);
   Running* self = r.get();
   ro.camera_health = [self](const pipeline::DepartureSession&) { return HealthSinceLast(*self); };
   ro.side_camera = r->side.get();
@@ -201,7 +201,7 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally, outbox::Outb
           spdlog::error("outbox: departure {} not recorded yet: {}", folder, e.what());
         }
       });
-  r->pipeline = std::make_unique<pipeline::Pipeline>(std::move(streams), s.config.pipeline,
+  r->pipeline = std::make_unique<pipeline::Pipeline>(std::move(setup.streams), setup.options,
                                                      r->recorder.get());
   r->pipeline->Start();
   r->last_frames.assign(r->links.size(), 0);
@@ -264,6 +264,8 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours,
            {"failed_connects", h.failed_opens},
            {"refused", h.refused},
            {"frames_dropped", Dropped(l, progress)},
+           {"bad_frames", Of(l, progress.bad_frames)},
+           {"tracker_resets", Of(l, progress.tracker_resets)},
            {"stream_clock", h.stream_clock},
            {"last_error",
             h.last_error.empty() ? ordered_json(nullptr) : ordered_json(h.last_error)}});
@@ -277,6 +279,10 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours,
                        {"samples", progress.latency_samples}};
     j["stages_running"] = progress.stages_running;
     j["stages_total"] = progress.stages_total;
+    j["stages_stuck"] = progress.stuck_stages;
+    j["fusion_faults"] = progress.fusion_faults;
+    j["last_fault"] =
+        progress.last_fault.empty() ? ordered_json(nullptr) : ordered_json(progress.last_fault);
   }
   j["cameras"] = cams;
   const int today = t.Today();
@@ -311,7 +317,8 @@ bool AllStreaming(const Running& r) {
 bool StagesAlive(const Running* r) {
   if (!r) return true;  // outside hours: nothing to be stuck
   const auto p = r->pipeline->progress();
-  return p.stages_running == p.stages_total && !(r->side && r->side->ended());
+  return p.stages_running == p.stages_total && p.stuck_stages == 0 &&
+         !(r->side && r->side->ended());
 }
 
 }  // namespace

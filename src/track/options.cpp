@@ -158,8 +158,8 @@ std::string TrackerOptions::Validate() const {
 }
 
 TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where,
-                                      toml::table* effective) {
-  TrackerOptions o;
+                                      toml::table* effective, const TrackerOptions& start) {
+  TrackerOptions o = start;
   TomlOptionReader r(table, where, "tracker");
   r.EchoTo(effective);
   r.Int("frame_gap", o.frame_gap);

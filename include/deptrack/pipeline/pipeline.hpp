@@ -11,10 +11,21 @@
 // counters. Each stage owns its thread and ends when its input queue is
 // closed and drained; only a source has no queue before it, and
 // RequestStop() interrupts it (FrameSource::Interrupt). A broken input (a
-// corrupt video, a frame of the wrong size) ends that camera's stream with
-// the error recorded, and everything already tracked is still delivered.
-// Replay runs file sources with kBlock (never drop); the service runs live
-// sources with kDropOldest.
+// corrupt video) ends that camera's stream with the error recorded, and
+// everything already tracked is still delivered. Replay runs file sources
+// with kBlock (never drop); the service runs live sources with kDropOldest.
+//
+// Faults stay small. A frame the tracker cannot take (another size or type
+// than the camera's, an index or stamp not after the previous frame's) is
+// skipped and counted (CameraReport::bad_frames). An exception inside a
+// tracker resets that camera's tracks (a fresh tracker; its track ids go on
+// counting up) and is counted (tracker_resets); the camera goes on. An
+// exception inside the fusion closes the departure in progress, written
+// with what it had and marked DepartureEnd::kFusionFault, and the fusion
+// goes on with a fresh filter for the next (PipelineResult::fusion_faults).
+// A stage busy on one item for longer than PipelineOptions::stuck_after_s
+// is stuck (Progress::stuck_stages): the service then stops feeding the
+// systemd watchdog.
 //
 // Departures. A departure opens with the first 3-D state of the pair the
 // hypothesis selector takes for a departing aircraft and ends when no new
@@ -83,8 +94,10 @@ enum class DepartureEnd {
   kTracksEnded,  // no new 3-D state for end_after_s
   kTooLong,      // it lasted max_length_s: closed and marked
   kStreamEnded,  // the input ended (end of the videos, or a stop)
+  kFusionFault,  // the fusion failed on it: written with what it had (DepartureSession::fault)
 };
-std::string_view ToString(DepartureEnd e);  // "tracks-ended", "too-long", "stream-ended"
+// "tracks-ended", "too-long", "stream-ended", "fusion-fault"
+std::string_view ToString(DepartureEnd e);
 
 struct DepartureOptions {
   // Stream time without a new 3-D state after which a departure has ended,
@@ -117,6 +130,16 @@ struct DepartureSession {
   fusion::FilterStats fusion_stats;
   fusion::AssociationStats association_stats;
   std::string smoother_error;  // empty unless smoothing failed (filtered kept)
+  std::string fault;           // kFusionFault: the fusion's error
+};
+
+// Test seams: called on the stage's thread before each tracked frame and
+// each fused detection; what they throw is what a fault in that stage
+// throws (the pipeline's fault isolation is tested with them).
+struct FaultInjection {
+  virtual ~FaultInjection() = default;
+  virtual void BeforeTrack(int /*camera*/, std::int64_t /*frame*/) {}
+  virtual void BeforeFuse(int /*camera*/, TimeNs /*t*/) {}
 };
 
 // The writer stage: called on the writer thread only, in the order the
@@ -175,7 +198,11 @@ struct PipelineOptions {
   // (replay). The service turns it off: the departures go to the sink, and
   // nothing grows with the time the pipeline runs.
   bool keep_run_history = true;
-  std::string Validate() const;  // empty when valid, else names the field
+  // A stage busy on one frame, detection or departure for longer than this
+  // is stuck (Progress::stuck_stages), seconds.
+  double stuck_after_s = 30.0;
+  std::shared_ptr<FaultInjection> faults;  // tests only; null: none
+  std::string Validate() const;            // empty when valid, else names the field
 };
 
 struct CameraReport {
@@ -195,7 +222,12 @@ struct CameraReport {
   std::int64_t unordered_in_track = 0;
   double source_busy_s = 0.0;  // decode + plane extraction
   double tracker_busy_s = 0.0;
-  std::string error;  // empty, or why this camera's stream ended early
+  // Frames skipped: another size or type than the camera's, or an index or
+  // stamp not after the previous frame's.
+  std::int64_t bad_frames = 0;
+  std::int64_t tracker_resets = 0;  // tracker exceptions: its tracks were reset
+  std::string last_fault;           // the last bad frame's or tracker exception's message
+  std::string error;                // empty, or why this camera's stream ended early
 };
 
 struct PipelineResult {
@@ -214,8 +246,9 @@ struct PipelineResult {
   QueueCounters output_queue;
   double fusion_busy_s = 0.0;
   double wall_s = 0.0;
-  std::string fusion_error;  // empty unless the fusion stage failed
-  bool ok() const;           // no camera and no fusion error
+  std::int64_t fusion_faults = 0;  // fusion exceptions (each closed its departure)
+  std::string fusion_error;        // the first fusion exception, or the smoother's
+  bool ok() const;                 // no camera and no fusion error
 };
 
 // Frames read so far, per camera: for progress bars.
@@ -223,6 +256,12 @@ struct Progress {
   std::vector<std::int64_t> frames_read;
   std::vector<std::int64_t> expected_frames;
   std::vector<std::int64_t> frames_dropped;  // by the frame queue (live: a slow tracker)
+  std::vector<std::int64_t> bad_frames;      // CameraReport::bad_frames so far
+  std::vector<std::int64_t> tracker_resets;  // CameraReport::tracker_resets so far
+  std::int64_t fusion_faults = 0;
+  std::string last_fault;  // the last fault in any stage ("" none)
+  // Stages busy on one item for longer than PipelineOptions::stuck_after_s.
+  int stuck_stages = 0;
   // From a frame's arrival to the 3-D state it made leaving the fusion
   // stage, over the last (at most 4096) states, ms; NaN before the first.
   double latency_p50_ms = std::numeric_limits<double>::quiet_NaN();

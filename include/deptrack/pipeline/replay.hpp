@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "deptrack/camera/calibration_file.hpp"
+#include "deptrack/pipeline/computation.hpp"
 #include "deptrack/pipeline/departure_record.hpp"
 #include "deptrack/pipeline/pipeline.hpp"
 #include "deptrack/site/site.hpp"
@@ -26,21 +27,14 @@ struct ReplayVideo {
 
 struct ReplayOptions {
   std::vector<ReplayVideo> videos;
-  video::Plane plane = video::Plane::kGreen;
-  track::TrackerOptions tracker;
-  // Start each camera's track search on the image of the runway corridor
-  // (track/start_region.hpp) instead of the tracker's configured region.
-  bool runway_start_region = true;
-  PipelineOptions pipeline;
-  // The raw per-frame points; its apply_clock_offsets (the calibrations'
-  // offsets, stamp + offset = GPS) holds for the fusion stage too.
-  triangulate::JobOptions triangulation;
+  // What is computed, exactly as the service computes it (computation.hpp).
+  Computation computation;
+  // Pace each video to its stamps (as a live camera delivers).
+  bool realtime = false;
   std::string out_dir;  // empty: write nothing
   // The files the calibrations were read from, in RunReplay's order (for
-  // the departures' metadata; may be empty), and the configuration text to
-  // keep with each departure (may be empty).
+  // the departures' metadata; may be empty).
   std::vector<std::string> calibration_files;
-  std::string configuration;
 };
 
 struct ReplayResult {

@@ -4,10 +4,10 @@
 //   [service]    site, data_dir, status_file, status_interval_s, ready_timeout_s,
 //                http_address, http_port
 //   [hours]      time_zone, start, end (the daily operating window, local time)
-//   [pipeline]   plane, runway_start_region, frame_queue_capacity,
-//                max_merge_wait_ms, pixel_sigma_px
-//   [departure]  end_after_s, max_length_s, preroll_s
-//   [tracker]    the tracker options (config/tracker.toml's keys)
+//   [pipeline], [tracker], [association], [fusion], [triangulation],
+//   [departure], [sigma]
+//                what is computed: the tables replay reads too, the same
+//                way (pipeline/computation.hpp)
 //   [[camera]]   name, url, calibration, and the live source's timeouts
 //   [side_camera] (optional) name, url, width, height, the live source's
 //                timeouts, frames, frames_before, every, slack_frames,
@@ -28,7 +28,7 @@
 
 #include "deptrack/camera/calibration_file.hpp"
 #include "deptrack/outbox/outbox.hpp"
-#include "deptrack/pipeline/pipeline.hpp"
+#include "deptrack/pipeline/computation.hpp"
 #include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/track/tracker.hpp"
@@ -59,7 +59,7 @@ struct SideCameraConfig {
 
 struct ServiceConfig {
   std::string file;  // where it was read from
-  std::string text;  // as read: stored with every departure
+  std::string text;  // as read
   std::string site;
   std::string data_dir;
   std::string status_file;  // default <data_dir>/status.json
@@ -68,10 +68,7 @@ struct ServiceConfig {
   std::string http_address = "127.0.0.1";  // the health endpoint (no authentication)
   int http_port = 8089;                    // 0: no endpoint
   OperatingHours hours;
-  video::Plane plane = video::Plane::kGreen;
-  bool runway_start_region = true;
-  pipeline::PipelineOptions pipeline;  // live: frames dropped, not waited for
-  track::TrackerOptions tracker;
+  pipeline::Computation computation;  // run with Flow::kLive
   std::vector<CameraConfig> cameras;
   std::optional<SideCameraConfig> side_camera;
   std::optional<outbox::OutboxOptions> outbox;  // [outbox]: none, departures stay in their folder

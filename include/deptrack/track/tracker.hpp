@@ -207,8 +207,10 @@ struct TrackerOptions {
 // the key; missing keys keep their defaults.
 // With `effective`, every key's value in effect (read or default) is
 // recorded there: what `deptrack run --check-config` prints.
+// `start` holds the values of the keys the table does not set.
 TrackerOptions TrackerOptionsFromToml(const toml::table& table, const std::string& where,
-                                      toml::table* effective = nullptr);
+                                      toml::table* effective = nullptr,
+                                      const TrackerOptions& start = {});
 // The [tracker] table of a TOML file (config/tracker.toml). ConfigError
 // naming the file (and line and column) when it is missing, not TOML, has
 // no [tracker] table or a bad key.
