@@ -179,6 +179,7 @@ TEST(ServiceConfig, EveryBadConfigurationIsNamedAndExits78) {
        "calibration of camera 'master'"},
       {replace("stall_after_s = 2.0", "stall_after_s = -1"), "stall_after_s"},
       {replace("stall_after_s = 2.0", "v4l2_format = \"rgb\""), "v4l2_format"},
+      {replace("stall_after_s = 2.0", "latency_ms = -5"), "latency_ms must be in [0, 5000]"},
       {good.substr(0, good.find("[[camera]]\nname = \"remote\"")), "needs two"},
       {good + "\nnot toml at all ==\n", "syntax"},
       {good + "\n[side_camera]\nurl = \"http://127.0.0.1:3/c\"\nheight = 480\n", "'width'"},

@@ -1,17 +1,15 @@
 // Tests of the video timestamp sidecar (<video>.stamps.csv).
 #include "deptrack/video/stamps.hpp"
 
-#include <random>
-
-#include "deptrack/video/arrival_clock.hpp"
-
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <opencv2/videoio.hpp>
+#include <random>
 #include <string>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/video/arrival_clock.hpp"
 #include "deptrack/video/source.hpp"
 #include "support/support.hpp"
 
@@ -361,7 +359,8 @@ TEST(ArrivalClock, PicturesTheCameraSkippedMoveTheSlotsOn) {
   std::mt19937 rng(7);
   std::uniform_int_distribution<TimeNs> small(0, 4'000'000);
   const std::vector<int> skips = {200, 401, 402, 700};
-  const auto a = Camera(25, 40, [&](int) { return 20'000'000 + small(rng); }, skips);
+  const auto a = Camera(
+      25, 40, [&](int) { return 20'000'000 + small(rng); }, skips);
   video::ArrivalClock clock;
   std::size_t late_window = 0;
   double worst_outside = 0;
@@ -386,7 +385,8 @@ TEST(ArrivalClock, PicturesTheCameraSkippedMoveTheSlotsOn) {
 TEST(ArrivalClock, FollowsTheCamerasRateAndStartsAfreshAfterAReconnect) {
   std::mt19937 rng(11);
   std::uniform_int_distribution<TimeNs> small(0, 5'000'000);
-  const auto a = Camera(15, 600, [&](int) { return 40'000'000 + small(rng); }, {}, -0.001);
+  const auto a = Camera(
+      15, 600, [&](int) { return 40'000'000 + small(rng); }, {}, -0.001);
   video::ArrivalClock clock;
   const StampError e = Error(a, clock, 60, 40'000'000);
   EXPECT_LT(e.worst_ms, 5.0);

@@ -45,6 +45,7 @@ void ReadSourceKeys(TomlOptionReader& r, video::LiveSourceOptions& s) {
   r.Number("backoff_max_s", s.backoff_max_s);
   r.String("rtsp_transport", s.rtsp_transport);
   r.String("v4l2_format", s.v4l2_format);
+  r.Number("latency_ms", s.latency_ms);
 }
 
 // [side_camera]: what it is, and its burst.

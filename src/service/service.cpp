@@ -267,6 +267,7 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours,
            {"bad_frames", Of(l, progress.bad_frames)},
            {"tracker_resets", Of(l, progress.tracker_resets)},
            {"stream_clock", h.stream_clock},
+           {"camera_skips", h.camera_skips},
            {"last_error",
             h.last_error.empty() ? ordered_json(nullptr) : ordered_json(h.last_error)}});
     }

@@ -9,6 +9,9 @@ namespace {
 
 // More points than this are never kept, whatever the frame rate.
 constexpr std::size_t kMaxPoints = 2000;
+// More pictures than this missed at once is no skip but a jump of the
+// stream (the clock starts on a new grid).
+constexpr double kMaxSkip = 50;
 
 }  // namespace
 
@@ -47,6 +50,13 @@ bool ArrivalClock::Fit() {
   const Point& q = hull[j + 1];
   const double period = (q.a - p.a) / (q.k - p.k);
   if (!(period > 0) || !std::isfinite(period)) return false;
+  // A window that opens with a burst (the pictures a server had waiting
+  // when it was connected) has its mean slot inside the burst for a while:
+  // a line much flatter than the window's mean rate is the burst's, not
+  // the camera's.
+  const double span_a = points_.back().a - points_.front().a;
+  const double span_k = points_.back().k - points_.front().k;
+  if (span_a < o_.min_span_s * 1e9 || period < 0.5 * span_a / span_k) return false;
   period_ns_ = period;
   base_ns_ = p.a - period * p.k;
   return true;
@@ -74,6 +84,10 @@ TimeNs ArrivalClock::Stamp(TimeNs arrival) {
       late_min_ = std::min(late_min_, r);
       if (a - late_since_a_ >= o_.skip_window_s * 1e9) {
         const double m = std::max(1.0, std::floor(late_min_ / period_ns_ + 0.5));
+        if (m > kMaxSkip) {  // not a skip: the stream jumped; a new grid from here
+          Reset();
+          return Stamp(arrival);
+        }
         for (Point& p : points_)
           if (p.k >= late_since_k_) p.k += m;
         slot_ += m;
@@ -85,12 +99,14 @@ TimeNs ArrivalClock::Stamp(TimeNs arrival) {
     }
   }
   points_.push_back({slot_, a});
-  while (points_.size() > kMaxPoints || (points_.size() > 2 && a - points_.front().a > o_.window_s * 1e9))
+  while (points_.size() > kMaxPoints ||
+         (points_.size() > 2 && a - points_.front().a > o_.window_s * 1e9))
     points_.pop_front();
   fitted_ = points_.size() >= static_cast<std::size_t>(o_.min_fit) && Fit();
   TimeNs stamp = arrival;
   if (fitted_)
-    stamp = std::min(arrival, origin_ + static_cast<TimeNs>(std::llround(base_ns_ + period_ns_ * slot_)));
+    stamp = std::min(arrival,
+                     origin_ + static_cast<TimeNs>(std::llround(base_ns_ + period_ns_ * slot_)));
   stamp = std::max(stamp, last_ + 1);
   last_ = stamp;
   return stamp;

@@ -66,6 +66,7 @@ std::string LiveSourceOptions::Validate() const {
     return "url: a V4L2 camera is v4l2:///dev/videoN (three slashes: an absolute path)";
   if (!detail::ParseV4l2Format(v4l2_format))
     return "v4l2_format must be \"auto\", \"mjpeg\" or \"yuyv\"";
+  if (!(latency_ms >= 0 && latency_ms <= 5000)) return "latency_ms must be in [0, 5000] ms";
   return {};
 }
 
@@ -208,11 +209,14 @@ std::optional<Frame> LiveSource::Next() {
     if (!delivered_this_connection_) {
       stream_utc = link_->StreamUtc();
       use_stream_clock_ = stream_utc.has_value();
+      arrival_clock_.Reset();  // a new connection is on a grid of its own
     } else if (use_stream_clock_) {
       stream_utc = link_->StreamUtc();
     }
     Frame f;
-    f.utc = stream_utc ? *stream_utc : NowUtc();
+    f.utc = stream_utc ? *stream_utc
+                       : arrival_clock_.Stamp(NowUtc()) -
+                             static_cast<TimeNs>(std::llround(options_.latency_ms * 1e6));
     f.mono_ns = SteadyNs();
     link_->TakePlane(f.plane, seq_, options_.keep_color ? &f.color : nullptr);
     const auto now = SteadyClock::now();
@@ -251,6 +255,7 @@ std::optional<Frame> LiveSource::Next() {
       ++h.frames;
       h.last_frame_mono_ns = f.mono_ns;
       h.stream_clock = clock;
+      h.camera_skips = arrival_clock_.skipped();
     });
     return f;
   }

@@ -32,6 +32,7 @@ struct ArrivalClockOptions {
   double window_s = 4.0;       // arrivals the line is fitted to, seconds
   double skip_window_s = 0.5;  // arrivals that all lie late before a skip is taken, seconds
   int min_fit = 8;             // before this many arrivals the stamp is the arrival
+  double min_span_s = 1.0;     // ... and before they span this long, seconds
 };
 
 class ArrivalClock {

@@ -27,9 +27,11 @@
 // (RTSP with RTCP sender reports: the capture time of each picture; V4L2
 // drivers that stamp buffers on the monotonic clock: the capture time,
 // brought to UTC by the current offset between the realtime and monotonic
-// clocks), else the system clock when the picture was decoded; a monotonic
-// stamp; and a sequence number (Frame::index) that counts on across
-// reconnects.
+// clocks), else the system clock when the picture was decoded, smoothed
+// against the picture count by an ArrivalClock (arrival_clock.hpp: no
+// bunches from a late reader, no network jitter) less the camera's
+// configured latency_ms; a monotonic stamp; and a sequence number
+// (Frame::index) that counts on across reconnects.
 
 #include <atomic>
 #include <chrono>
@@ -41,6 +43,7 @@
 #include <string>
 
 #include "deptrack/camera/camera.hpp"
+#include "deptrack/video/arrival_clock.hpp"
 #include "deptrack/video/source.hpp"
 
 namespace deptrack::video {
@@ -69,6 +72,9 @@ struct LiveSourceOptions {
   // V4L2 only: "auto" (MJPEG where the camera offers it at the size, else
   // YUYV), "mjpeg" or "yuyv".
   std::string v4l2_format = "auto";
+  // From a picture's exposure to its arrival here, ms: taken off the
+  // arrival clock's stamps (a stream clock stamps the capture itself).
+  double latency_ms = 0.0;
   std::string Validate() const;  // empty when valid, else names the field
 };
 
@@ -90,6 +96,7 @@ struct LiveSourceHealth {
   std::int64_t skipped = 0;  // broken pictures dropped (V4L2: error-flagged, undecodable JPEG)
   std::int64_t last_frame_mono_ns = 0;  // steady clock of the last delivery, 0 = none yet
   bool stream_clock = false;            // the last connection's stamps are the stream's own
+  std::int64_t camera_skips = 0;        // arrival clock: pictures the camera did not send
   std::string last_error;               // why the last connection ended or failed
 };
 
@@ -140,6 +147,7 @@ class LiveSource final : public FrameSource {
   bool use_stream_clock_ = false;
   bool delivered_this_connection_ = false;
   TimeNs last_utc_ = 0;
+  ArrivalClock arrival_clock_;
   cv::Mat last_plane_;
   std::chrono::steady_clock::time_point last_new_picture_;  // different from the one before
   std::chrono::steady_clock::time_point connected_at_;
