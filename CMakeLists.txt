@@ -87,6 +87,19 @@ endif()
 file(GLOB_RECURSE DEPTRACK_LIB_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.cpp)
 list(FILTER DEPTRACK_LIB_SOURCES EXCLUDE REGEX ".*/src/app/.*")
 add_library(deptrack_lib STATIC ${DEPTRACK_LIB_SOURCES})
+# Unity build of the library (DEPTRACK_UNITY): its sources compiled a few
+# to a translation unit, so the heavy headers (Eigen, Ceres, OpenCV, fmt,
+# toml++, nlohmann) are parsed and their templates instantiated once per
+# batch instead of once per file: what the sanitizer build of the tests
+# spends most of its time on.
+option(DEPTRACK_UNITY "Compile the library as a unity build" OFF)
+if(DEPTRACK_UNITY)
+  set_target_properties(deptrack_lib PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+  # Its Impl holds types of the file's anonymous namespace, which GCC
+  # refuses in a file included into another (-Wsubobject-linkage).
+  set_source_files_properties(${CMAKE_SOURCE_DIR}/src/pipeline/pipeline.cpp
+                              PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+endif()
 target_include_directories(deptrack_lib PUBLIC ${CMAKE_SOURCE_DIR}/include PRIVATE ${CMAKE_SOURCE_DIR}/src)
 target_compile_options(deptrack_lib PRIVATE ${DEPTRACK_WARNINGS})
 target_compile_definitions(deptrack_lib PUBLIC DEPTRACK_VERSION="${PROJECT_VERSION}"

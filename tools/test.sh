@@ -33,8 +33,10 @@ if [ "${DEPTRACK_SKIP_ASAN:-0}" != "1" ]; then
   # RelWithDebInfo, not Debug: with a Debug build ASan reported a bad free
   # inside Debian's ceres::Covariance (likely Eigen inline code built two
   # ways, ours and Ceres's); the RelWithDebInfo build runs clean.
+  # A unity build of the library (DEPTRACK_UNITY, CMakeLists.txt): the
+  # sanitizer build was most of the test command's time.
   DEPTRACK_BUILD_TYPE=RelWithDebInfo bash tools/build.sh build-asan -DDEPTRACK_SANITIZE=ON \
-    -DDEPTRACK_BUILD_BENCH=OFF "${lines_only[@]}"
+    -DDEPTRACK_UNITY=ON -DDEPTRACK_BUILD_BENCH=OFF "${lines_only[@]}"
   echo "== tests under ASan+UBSan"
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir build-asan --output-on-failure -j"$(nproc)"

@@ -6,14 +6,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/numeric.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/triangulate/systematic.hpp"
 #include "deptrack/triangulate/triangulate.hpp"
 
 namespace deptrack::fusion {
 namespace {
-
-bool Positive(double v) { return std::isfinite(v) && v > 0.0; }
 
 // The departure fit's bounds must hold with this many standard errors to
 // spare (one-sided p ≈ 0.023 of a wrong verdict at each look).
@@ -41,11 +40,11 @@ std::string AssociationOptions::Validate() const {
   if (min_consistent < 1) return fmt::format("min_consistent must be >= 1 (is {})", min_consistent);
   if (window < min_consistent)
     return fmt::format("window must be >= min_consistent ({}) (is {})", min_consistent, window);
-  if (!Positive(max_pair_dt_s))
+  if (!PositiveFinite(max_pair_dt_s))
     return fmt::format("max_pair_dt_s must be > 0 s (is {})", max_pair_dt_s);
-  if (!Positive(max_normalised_residual))
+  if (!PositiveFinite(max_normalised_residual))
     return fmt::format("max_normalised_residual must be > 0 (is {})", max_normalised_residual);
-  if (!Positive(max_speed_mps))
+  if (!PositiveFinite(max_speed_mps))
     return fmt::format("max_speed_mps must be > 0 m/s (is {})", max_speed_mps);
   if (!(min_speed_mps >= 0.0 && min_speed_mps < max_speed_mps))
     return fmt::format("min_speed_mps must be in [0, max_speed_mps) (is {})", min_speed_mps);
@@ -53,9 +52,9 @@ std::string AssociationOptions::Validate() const {
     return fmt::format("max_descent_mps must be >= 0 m/s (is {})", max_descent_mps);
   if (!(min_aircraft_size_m >= 0.0 && std::isfinite(min_aircraft_size_m)))
     return fmt::format("min_aircraft_size_m must be >= 0 m (is {})", min_aircraft_size_m);
-  if (!Positive(min_motion_span_s))
+  if (!PositiveFinite(min_motion_span_s))
     return fmt::format("min_motion_span_s must be > 0 s (is {})", min_motion_span_s);
-  if (!Positive(max_part_distance_m))
+  if (!PositiveFinite(max_part_distance_m))
     return fmt::format("max_part_distance_m must be > 0 m (is {})", max_part_distance_m);
   if (!(min_whole_area_ratio >= 1.0 && std::isfinite(min_whole_area_ratio)))
     return fmt::format("min_whole_area_ratio must be >= 1 (is {})", min_whole_area_ratio);
@@ -98,7 +97,7 @@ bool HypothesisSelector::Offer(int hypothesis, const PixelMeasurement& m) {
     throw InputError(fmt::format(
         "hypothesis selector: camera {} hypothesis {} at frame {} has a non-finite pixel", m.camera,
         hypothesis, m.frame));
-  if (!Positive(m.sigma_px))
+  if (!PositiveFinite(m.sigma_px))
     throw InputError(fmt::format(
         "hypothesis selector: camera {} hypothesis {} at frame {} has sigma_px {} (must be > 0)",
         m.camera, hypothesis, m.frame, m.sigma_px));

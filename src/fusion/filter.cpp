@@ -5,13 +5,12 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/numeric.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/triangulate/triangulate.hpp"
 
 namespace deptrack::fusion {
 namespace {
-
-bool Positive(double v) { return std::isfinite(v) && v > 0.0; }
 
 // Measurements older than this before the newest are dropped from the
 // initialisation buffer: only the latest sample of each camera and the one
@@ -55,23 +54,25 @@ std::string_view ToString(Outcome o) {
 std::string FilterOptions::Validate() const {
   if (model != MotionModel::kConstantVelocity && model != MotionModel::kConstantAcceleration)
     return "model must be constant velocity or constant acceleration";
-  if (!Positive(accel_psd)) return fmt::format("accel_psd must be > 0 m²/s³ (is {})", accel_psd);
-  if (!Positive(jerk_psd)) return fmt::format("jerk_psd must be > 0 m²/s⁵ (is {})", jerk_psd);
+  if (!PositiveFinite(accel_psd))
+    return fmt::format("accel_psd must be > 0 m²/s³ (is {})", accel_psd);
+  if (!PositiveFinite(jerk_psd)) return fmt::format("jerk_psd must be > 0 m²/s⁵ (is {})", jerk_psd);
   if (!(gate_chi2 > 0.0)) return fmt::format("gate_chi2 must be > 0 (is {})", gate_chi2);
   if (restart_confirm_hits < 1)
     return fmt::format("restart_confirm_hits must be >= 1 (is {})", restart_confirm_hits);
-  if (!Positive(restart_window_s))
+  if (!PositiveFinite(restart_window_s))
     return fmt::format("restart_window_s must be > 0 s (is {})", restart_window_s);
   if (update_iterations < 1)
     return fmt::format("update_iterations must be >= 1 (is {})", update_iterations);
   if (max_consecutive_gated < 1)
     return fmt::format("max_consecutive_gated must be >= 1 (is {})", max_consecutive_gated);
-  if (!Positive(max_coast_s)) return fmt::format("max_coast_s must be > 0 s (is {})", max_coast_s);
-  if (!Positive(init_max_dt_s))
+  if (!PositiveFinite(max_coast_s))
+    return fmt::format("max_coast_s must be > 0 s (is {})", max_coast_s);
+  if (!PositiveFinite(init_max_dt_s))
     return fmt::format("init_max_dt_s must be > 0 s (is {})", init_max_dt_s);
-  if (!Positive(init_velocity_sigma_mps))
+  if (!PositiveFinite(init_velocity_sigma_mps))
     return fmt::format("init_velocity_sigma_mps must be > 0 (is {})", init_velocity_sigma_mps);
-  if (!Positive(init_accel_sigma_mps2))
+  if (!PositiveFinite(init_accel_sigma_mps2))
     return fmt::format("init_accel_sigma_mps2 must be > 0 (is {})", init_accel_sigma_mps2);
   if (!(init_min_angle_deg >= 0.0 && init_min_angle_deg < 90.0))
     return fmt::format("init_min_angle_deg must be in [0, 90) (is {})", init_min_angle_deg);
@@ -357,7 +358,7 @@ Outcome StereoFilter::Add(const PixelMeasurement& m) {
   if (!std::isfinite(m.px.x()) || !std::isfinite(m.px.y()))
     throw InputError(fmt::format("fusion: {} measurement at frame {} has a non-finite pixel",
                                  names_[m.camera], m.frame));
-  if (!Positive(m.sigma_px))
+  if (!PositiveFinite(m.sigma_px))
     throw InputError(fmt::format("fusion: {} measurement at frame {} has sigma_px {} (must be > 0)",
                                  names_[m.camera], m.frame, m.sigma_px));
   if (any_ && m.t < last_t_)

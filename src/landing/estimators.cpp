@@ -11,15 +11,14 @@
 #include <numbers>
 #include <numeric>
 
+#include "core/numeric.hpp"
 #include "deptrack/fusion/filter.hpp"
 
 namespace deptrack::landing {
 
 namespace kf = fusion::kalman;
 
-namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
-}  // namespace
+namespace {}  // namespace
 
 const char* AlgorithmName(Algorithm a) {
   switch (a) {
@@ -667,9 +666,9 @@ class FeatureFilter final : public FilterBase {
     if (a == Algorithm::kVII) {
       x_(6) = init.psi;
       x_(7) = init.theta;
-      p_(6, 6) = std::pow(o.initial_yaw_sigma_deg * kDeg, 2);
-      p_(7, 7) = std::pow(o.initial_pitch_sigma_deg * kDeg, 2);
-      p_(8, 8) = p_(9, 9) = std::pow(o.initial_rate_sigma_dps * kDeg, 2);
+      p_(6, 6) = std::pow(o.initial_yaw_sigma_deg * kRadPerDeg, 2);
+      p_(7, 7) = std::pow(o.initial_pitch_sigma_deg * kRadPerDeg, 2);
+      p_(8, 8) = p_(9, 9) = std::pow(o.initial_rate_sigma_dps * kRadPerDeg, 2);
     }
   }
 
@@ -834,7 +833,7 @@ class FeatureFilter final : public FilterBase {
     f(7, 8) = -std::sin(phi_) * dt;
     f(7, 9) = std::cos(phi_) * dt;
     // White angular acceleration on the rates, integrated into the angles.
-    const double qa = o_.angular_accel_psd * kDeg * kDeg;
+    const double qa = o_.angular_accel_psd * kRadPerDeg * kRadPerDeg;
     const double t2 = dt * dt, t3 = t2 * dt;
     for (int i = 0; i < 2; ++i) {
       q(6 + i, 6 + i) = qa * t3 / 3.0;

@@ -15,6 +15,7 @@
 #include <optional>
 #include <string_view>
 
+#include "core/numeric.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
 #include "io/cells.hpp"
@@ -25,7 +26,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr double kDeg = std::numbers::pi / 180.0;
 // A Gaussian's σ from its median absolute deviation.
 constexpr double kMadToSigma = 1.4826;
 
@@ -448,8 +448,9 @@ void WriteImageSequence(const std::string& dir, const std::vector<Frame>& frames
                       path));
     file.Commit();
     csv += fmt::format(
-        "{},{},{},{},{},{},{},{}\n", Cell(f.t_s, 6), name, Cell(f.psi / kDeg, 6),
-        Cell(f.theta / kDeg, 6), Cell(f.phi / kDeg, 6), Cell(f.altitude_ft, 4), TripleCells(f.gps),
+        "{},{},{},{},{},{},{},{}\n", Cell(f.t_s, 6), name, Cell(f.psi / kRadPerDeg, 6),
+        Cell(f.theta / kRadPerDeg, 6), Cell(f.phi / kRadPerDeg, 6), Cell(f.altitude_ft, 4),
+        TripleCells(f.gps),
         TripleCells(f.truth ? std::optional<Eigen::Vector3d>(f.truth->pos) : std::nullopt));
   }
   files::WriteFileAtomically((fs::path(dir) / kSequenceIndexName).string(), csv);
@@ -566,9 +567,9 @@ SequenceReadResult ReadImageSequence(const std::string& dir, const LightDetectOp
     };
     Frame f;
     f.t_s = number(c_t, -kMaxAbsTimeS, kMaxAbsTimeS, "s");
-    f.psi = number(c_psi, -360, 360, "degrees") * kDeg;
-    f.theta = number(c_theta, -90, 90, "degrees") * kDeg;
-    f.phi = number(c_phi, -180, 180, "degrees") * kDeg;
+    f.psi = number(c_psi, -360, 360, "degrees") * kRadPerDeg;
+    f.theta = number(c_theta, -90, 90, "degrees") * kRadPerDeg;
+    f.phi = number(c_phi, -180, 180, "degrees") * kRadPerDeg;
     f.altitude_ft = number(c_alt, kMinHeightFt, kMaxHeightFt, "ft");
     f.gps = triple(c_gps);
     const std::optional<Eigen::Vector3d> truth = triple(c_true);

@@ -9,13 +9,12 @@
 #include <random>
 #include <unordered_map>
 
+#include "core/numeric.hpp"
 #include "deptrack/core/error.hpp"
 
 namespace deptrack::landing {
 
 namespace {
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 
 void Require(bool ok, const char* key, const std::string& what) {
   if (!ok) throw ConfigError(fmt::format("{}: {}", key, what));
@@ -106,9 +105,9 @@ Approach SimulateApproach(const ApproachOptions& a, const SensorOptions& s,
   TrueState x;
   x.pos = Eigen::Vector3d(a.start_along_ft, a.start_cross_ft, -a.start_height_ft);
   x.vel = Eigen::Vector3d(a.speed_fps, 0.0, a.sink_fps);
-  x.psi = a.yaw_deg * kDeg;
-  x.theta = a.pitch_deg * kDeg;
-  x.phi = a.roll_deg * kDeg;
+  x.psi = a.yaw_deg * kRadPerDeg;
+  x.theta = a.pitch_deg * kRadPerDeg;
+  x.phi = a.roll_deg * kRadPerDeg;
 
   // Integration step: an integer fraction of the frame interval.
   const double frame_dt = 1.0 / a.frame_rate_hz;
@@ -119,7 +118,7 @@ Approach SimulateApproach(const ApproachOptions& a, const SensorOptions& s,
   qa << dt * dt * dt / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt;
   const Eigen::Matrix2d la = Eigen::LLT<Eigen::Matrix2d>(qa).matrixL();
   const double sa = std::sqrt(a.accel_psd);
-  const double sw = std::sqrt(a.angular_accel_psd * dt) * kDeg;
+  const double sw = std::sqrt(a.angular_accel_psd * dt) * kRadPerDeg;
 
   int last_gps_slot = -1;
   for (int k = 0;; ++k) {

@@ -8,12 +8,11 @@
 #include <cmath>
 #include <numbers>
 
+#include "core/numeric.hpp"
 #include "deptrack/core/error.hpp"
 
 namespace deptrack::sim {
 namespace {
-
-constexpr double kDegToRad = std::numbers::pi / 180.0;
 
 AircraftType Seneca() {
   AircraftType a;
@@ -141,8 +140,8 @@ std::vector<ConvexPart> BodyModel(const AircraftType& a) {
                              {0.2 * R, 0.75 * R, R, R, 0.5 * R, 0.2 * R}, 12));
   // Wings: low, swept, with dihedral; one convex panel per side.
   const double semi = 0.5 * a.span_m;
-  const double sweep = std::tan(a.wing_sweep_deg * kDegToRad);
-  const double dihedral = std::tan(a.wing_dihedral_deg * kDegToRad);
+  const double sweep = std::tan(a.wing_sweep_deg * kRadPerDeg);
+  const double dihedral = std::tan(a.wing_dihedral_deg * kRadPerDeg);
   const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
   for (const double side : {1.0, -1.0}) {
     const Eigen::Vector3d root(BodyX(a, a.wing_root_le_m), 0.0, a.wing_z_m);
@@ -164,7 +163,7 @@ std::vector<ConvexPart> BodyModel(const AircraftType& a) {
   }
   // Tailplane halves at the axis, their root trailing edge near the tail.
   const double tp_semi = 0.5 * a.tailplane_span_m;
-  const double tp_sweep = std::tan(a.tailplane_sweep_deg * kDegToRad);
+  const double tp_sweep = std::tan(a.tailplane_sweep_deg * kRadPerDeg);
   // Root leading edge placed so neither chord reaches past the tail.
   const double tp_root_le = std::min(0.97 * L - a.tailplane_root_chord_m,
                                      L - a.tailplane_tip_chord_m - tp_semi * tp_sweep);
@@ -175,7 +174,7 @@ std::vector<ConvexPart> BodyModel(const AircraftType& a) {
                           a.tailplane_root_chord_m, a.tailplane_tip_chord_m, 0.10, up));
   }
   // Fin from the axis to tail_height_m above it.
-  const double fin_sweep = std::tan(a.fin_sweep_deg * kDegToRad);
+  const double fin_sweep = std::tan(a.fin_sweep_deg * kRadPerDeg);
   const double fin_root_le =
       std::min(0.99 * L - a.fin_root_chord_m, L - a.fin_tip_chord_m - a.tail_height_m * fin_sweep);
   parts.push_back(Panel("fin", {BodyX(a, fin_root_le), 0.0, 0.0},

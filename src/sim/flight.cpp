@@ -8,12 +8,12 @@
 #include <random>
 #include <string_view>
 
+#include "core/numeric.hpp"
 #include "deptrack/core/error.hpp"
+#include "deptrack/sim/scenario.hpp"
 
 namespace deptrack::sim {
 namespace {
-
-constexpr double kDegToRad = std::numbers::pi / 180.0;
 
 // Integrated Ornstein–Uhlenbeck perturbation per axis: a white-noise driven
 // acceleration with correlation time tau, and a velocity that relaxes with
@@ -33,9 +33,6 @@ struct Perturbation {
     p += v * dt;
   }
 };
-
-constexpr double kMinRateHz = 0.1;
-constexpr double kMaxRateHz = 1000.0;
 
 bool In(double v, double lo, double hi) { return v >= lo && v <= hi; }  // false for NaN
 
@@ -98,7 +95,7 @@ std::vector<StateEnu> SimulateDeparture(const geo::RunwayFrame& runway, const De
   const double out_dt = 1.0 / o.rate_hz;
   const double gamma_climb = std::atan(o.climb_gradient);
   const double turn_sign = o.turn_deg >= 0 ? 1.0 : -1.0;
-  const double turn_total = std::abs(o.turn_deg) * kDegToRad;
+  const double turn_total = std::abs(o.turn_deg) * kRadPerDeg;
 
   double x = o.start_along_m, y = 0.0, z = 0.0;  // runway-aligned, metres
   double speed = 0.0, gamma = 0.0, psi = 0.0, turned = 0.0;
@@ -135,7 +132,7 @@ std::vector<StateEnu> SimulateDeparture(const geo::RunwayFrame& runway, const De
       gamma = gamma_climb * std::clamp(since / o.flare_time_s, 0.0, 1.0);
       if (speed < o.climb_speed_mps) speed = std::min(o.climb_speed_mps, speed + 1.0 * dt);
       if (z >= o.turn_height_m && turned < turn_total) {
-        const double dpsi = std::min(o.turn_rate_deg_s * kDegToRad * dt, turn_total - turned);
+        const double dpsi = std::min(o.turn_rate_deg_s * kRadPerDeg * dt, turn_total - turned);
         psi += turn_sign * dpsi;
         turned += dpsi;
       }

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "core/numeric.hpp"
 #include "deptrack/core/error.hpp"
 #include "video/av_decoder.hpp"
 #include "video/picture_link.hpp"
@@ -20,8 +21,6 @@ std::int64_t SteadyNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch())
       .count();
 }
-
-bool Positive(double v) { return v > 0 && std::isfinite(v); }
 
 // Byte-identical pictures: what a frozen encoder or a camera that repeats
 // its last picture sends. A live sensor's noise makes real pictures differ.
@@ -54,11 +53,11 @@ std::string RedactUrl(const std::string& url) { return detail::RedactCredentials
 std::string LiveSourceOptions::Validate() const {
   if (url.empty()) return "url is empty";
   if (size.width <= 0 || size.height <= 0) return "size: the calibration's image size is unknown";
-  if (!Positive(open_timeout_s)) return "open_timeout_s must be > 0";
-  if (!Positive(stall_after_s)) return "stall_after_s must be > 0";
-  if (!Positive(frozen_after_s)) return "frozen_after_s must be > 0";
-  if (!Positive(backoff_initial_s)) return "backoff_initial_s must be > 0";
-  if (!Positive(backoff_max_s) || backoff_max_s < backoff_initial_s)
+  if (!PositiveFinite(open_timeout_s)) return "open_timeout_s must be > 0";
+  if (!PositiveFinite(stall_after_s)) return "stall_after_s must be > 0";
+  if (!PositiveFinite(frozen_after_s)) return "frozen_after_s must be > 0";
+  if (!PositiveFinite(backoff_initial_s)) return "backoff_initial_s must be > 0";
+  if (!PositiveFinite(backoff_max_s) || backoff_max_s < backoff_initial_s)
     return "backoff_max_s must be >= backoff_initial_s";
   if (rtsp_transport != "tcp" && rtsp_transport != "udp")
     return "rtsp_transport must be \"tcp\" or \"udp\"";
