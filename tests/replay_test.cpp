@@ -108,6 +108,17 @@ TEST(Replay, GoldenClipSmoothedTrackFollowsTheTruth) {
   ASSERT_EQ(meta["cameras"].size(), 2u);
   for (const auto& cam : meta["cameras"])
     EXPECT_NEAR(cam["longest_gap_s"].get<double>(), 1.0 / 15, 0.002) << cam.dump();
+  // The synchronisation check: the clip's cameras are in step (their
+  // clock offsets are the calibrations'), and the check finds them so.
+  ASSERT_EQ(meta["synchronisation"].size(), 1u) << meta.dump(2);
+  const auto& sync = meta["synchronisation"][0];
+  EXPECT_EQ(sync["camera"], "remote");
+  EXPECT_EQ(sync["against"], "master");
+  ASSERT_TRUE(sync["estimated"].get<bool>()) << sync.dump();
+  EXPECT_LE(std::abs(sync["offset_s"].get<double>()),
+            std::max(0.005, 3 * sync["sigma_s"].get<double>()))
+      << sync.dump();
+  EXPECT_FALSE(sync["beyond_frame_period"].get<bool>());
   ASSERT_EQ(meta["files"].size(), 7u);  // the track products, site.toml, configuration.toml
   // The computation it was made with, whole, to replay it with.
   EXPECT_EQ(meta["configuration"], "configuration.toml");

@@ -586,6 +586,12 @@ TEST(Service, RecordsTheDepartureOnSigtermAndKeepsItsConfigurationOnABadSighup) 
   EXPECT_TRUE(fs::exists(folders.back() / "configuration.toml"));
   EXPECT_TRUE(fs::exists(folders.back() / "smoothed.csv"));
   EXPECT_EQ(Status(status)["departures"]["total"], folders.size());
+  // The pair's synchronisation, checked on the departure, in its metadata
+  // and the status.
+  ASSERT_EQ(meta["synchronisation"].size(), 1u) << meta.dump(2);
+  EXPECT_EQ(meta["synchronisation"][0]["camera"], "remote");
+  EXPECT_TRUE(meta["synchronisation"][0].contains("offset_s"));
+  EXPECT_EQ(Status(status)["synchronisation"], meta["synchronisation"]);
 }
 
 // A camera killed in the middle of a departure and brought back: the

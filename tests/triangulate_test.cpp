@@ -22,6 +22,7 @@
 #include "deptrack/triangulate/job.hpp"
 #include "deptrack/triangulate/output.hpp"
 #include "deptrack/triangulate/pairing.hpp"
+#include "deptrack/triangulate/sync.hpp"
 #include "deptrack/triangulate/systematic.hpp"
 #include "support/camera_harness.hpp"
 #include "support/support.hpp"
@@ -975,6 +976,132 @@ TEST(Systematic, SizeFromTheDetectionsBoxesIsTheirNinetiethPercentileExtent) {
 }
 
 }  // namespace systematic_test
+
+// ---------------------------------------------------------------------------
+// The pair's synchronisation from a departure both cameras tracked.
+
+// A KOKC departure (the nominal cameras) seen by both at `rate_hz`, the
+// remote's frames exposed `phase_s` after the master's and its stamps
+// `late_s` behind (stamp = exposure - late_s), pixels with noise `sigma_px`.
+struct SyncCase {
+  site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
+  camera::Pinhole master = plan::MakeNominalCamera(site, "master");
+  camera::Pinhole remote = plan::MakeNominalCamera(site, "remote");
+  camera::ImageSize image = plan::NominalImageSize(site, "master");
+  std::vector<sim::StateEnu> states;
+  TimeNs t_in = 0;  // airborne and in both images
+  SyncCase() {
+    sim::DepartureOptions o;
+    o.t0 = FromSeconds(1.7e9);
+    o.rate_hz = 100;
+    o.duration_s = 90;
+    o.rotate_speed_mps = 70;
+    o.climb_speed_mps = 80;
+    o.climb_gradient = 0.06;
+    states = sim::SimulateDeparture(site.Runway(), o);
+    for (const auto& s : states) {
+      const auto a = master.Project(s.p_enu_m), b = remote.Project(s.p_enu_m);
+      if (a && b && image.Contains(*a - Eigen::Vector2d(0, 10)) &&
+          image.Contains(*b - Eigen::Vector2d(0, 10)) && image.Contains(*a) && image.Contains(*b)) {
+        t_in = s.t;
+        break;
+      }
+    }
+  }
+  std::vector<SyncSample> Samples(const camera::Pinhole& cam, double rate_hz, double phase_s,
+                                  double late_s, double sigma_px, std::mt19937& rng, double from_s,
+                                  double seconds) const {
+    std::normal_distribution<double> noise(0, sigma_px);
+    std::vector<SyncSample> out;
+    const TimeNs t0 = t_in + FromSeconds(from_s + phase_s);
+    for (int i = 0; i < static_cast<int>(seconds * rate_hz); ++i) {
+      const TimeNs t = t0 + FromSeconds(i / rate_hz);
+      const auto px = cam.Project(sim::InterpolateState(states, t).p_enu_m);
+      if (!px || !image.Contains(*px)) continue;
+      out.push_back({t - FromSeconds(late_s), *px + Eigen::Vector2d(noise(rng), noise(rng)),
+                     std::max(sigma_px, 0.05)});
+    }
+    return out;
+  }
+};
+
+const SyncCase& TheSyncCase() {
+  static const SyncCase c;
+  return c;
+}
+
+// A remote camera 120 ms late (an MJPEG camera beside an H.264 one), at
+// 15 and 25 fps, the frames of the two not exposed together: the check
+// finds the delay within 10 ms and trusts it; with the stamps as they are
+// the pairs do not meet.
+TEST(Sync, FindsACameraDelayedBy120MsWithinTenMilliseconds) {
+  const SyncCase& c = TheSyncCase();
+  for (const double rate : {15.0, 25.0}) {
+    SCOPED_TRACE(rate);
+    std::mt19937 rng(17);
+    // 12 s of the climb out from when both cameras see it airborne.
+    const auto a = c.Samples(c.master, rate, 0.0, 0.0, 0.5, rng, 0.5, 12);
+    const auto b = c.Samples(c.remote, rate, 0.023, 0.120, 0.5, rng, 0.5, 12);
+    ASSERT_GT(a.size(), 100u);
+    const SyncEstimate e = EstimateSyncOffset(c.master, a, c.remote, b);
+    ASSERT_TRUE(e.ok) << e.why;
+    EXPECT_TRUE(e.trusted) << e.why;
+    EXPECT_NEAR(e.offset_s, 0.120, 0.010);
+    EXPECT_GT(e.sigma_s, 0.0);
+    EXPECT_LT(e.sigma_s, 0.010);
+    EXPECT_GT(e.chi2_per_pair_at_zero, 4 * e.chi2_per_pair);
+    EXPECT_GT(e.pairs, 100);
+  }
+}
+
+// Its σ describes its error: over 40 departures' worth of noise, about
+// 99.7 % of the errors within 3σ (at least 38 of 40), and not all inside
+// 1σ (a σ too wide would throw the check's power away).
+TEST(Sync, ItsSigmaDescribesItsError) {
+  const SyncCase& c = TheSyncCase();
+  int inside3 = 0, inside1 = 0;
+  constexpr int kRuns = 40;
+  for (int run = 0; run < kRuns; ++run) {
+    std::mt19937 rng(100 + run);
+    const double late = 0.03 * (run % 7) - 0.09;
+    const auto a = c.Samples(c.master, 15, 0.0, 0.0, 0.7, rng, 0.5, 10);
+    const auto b = c.Samples(c.remote, 15, 0.031, late, 0.7, rng, 0.5, 10);
+    const SyncEstimate e = EstimateSyncOffset(c.master, a, c.remote, b);
+    ASSERT_TRUE(e.ok) << e.why;
+    const double z = std::abs(e.offset_s - late) / e.sigma_s;
+    inside3 += z <= 3;
+    inside1 += z <= 1;
+  }
+  EXPECT_GE(inside3, 38);
+  EXPECT_LT(inside1, kRuns);
+  EXPECT_GE(inside1, kRuns / 2);
+}
+
+// Nothing moves (a parked aircraft): every offset is as good, and the
+// check says so instead of guessing. Too few shared samples is no
+// estimate, and bad options are refused.
+TEST(Sync, NoMotionIsNotTrustedAndTooFewPairsIsNoEstimate) {
+  const SyncCase& c = TheSyncCase();
+  std::mt19937 rng(5);
+  std::normal_distribution<double> noise(0, 0.5);
+  const Eigen::Vector3d p = sim::InterpolateState(c.states, c.t_in + FromSeconds(3)).p_enu_m;
+  std::vector<SyncSample> a, b;
+  for (int i = 0; i < 150; ++i) {
+    const TimeNs t = c.t_in + FromSeconds(i / 15.0);
+    a.push_back({t, *c.master.Project(p) + Eigen::Vector2d(noise(rng), noise(rng)), 0.5});
+    b.push_back({t + FromSeconds(0.02),
+                 *c.remote.Project(p) + Eigen::Vector2d(noise(rng), noise(rng)), 0.5});
+  }
+  const SyncEstimate still = EstimateSyncOffset(c.master, a, c.remote, b);
+  EXPECT_FALSE(still.ok && still.trusted) << still.offset_s << " ± " << still.sigma_s;
+  const auto few = c.Samples(c.master, 15, 0.0, 0.0, 0.5, rng, 0.5, 1);
+  const SyncEstimate none = EstimateSyncOffset(c.master, few, c.remote, few);
+  EXPECT_FALSE(none.ok);
+  EXPECT_NE(none.why.find("pairs"), std::string::npos) << none.why;
+  SyncOptions bad;
+  bad.step_s = 0;
+  EXPECT_THROW(EstimateSyncOffset(c.master, a, c.remote, b, bad), ConfigError);
+}
 
 }  // namespace
 }  // namespace deptrack::triangulate

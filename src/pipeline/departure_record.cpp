@@ -13,9 +13,11 @@
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/files.hpp"
 #include "deptrack/core/hash.hpp"
+#include "deptrack/core/json.hpp"
 #include "deptrack/fusion/output.hpp"
 #include "deptrack/io/tracks.hpp"
 #include "deptrack/triangulate/output.hpp"
+#include "deptrack/triangulate/sync.hpp"
 
 namespace deptrack::pipeline {
 namespace {
@@ -63,10 +65,66 @@ ordered_json ToJson(const fusion::AssociationStats& a) {
           {"selections", a.selections}, {"switches", a.switches}, {"wholes", a.wholes}};
 }
 
+// The median time between a camera's consecutive fused detections: its
+// frame period as the departure saw it, s (0 with fewer than two).
+double FramePeriodS(const std::vector<triangulate::SyncSample>& s) {
+  std::vector<TimeNs> dt;
+  for (std::size_t i = 1; i < s.size(); ++i) dt.push_back(s[i].t - s[i - 1].t);
+  if (dt.empty()) return 0.0;
+  std::nth_element(dt.begin(), dt.begin() + static_cast<std::ptrdiff_t>(dt.size() / 2), dt.end());
+  return ToSeconds(dt[dt.size() / 2]);
+}
+
+}  // namespace
+
+ordered_json CheckSynchronisation(const DepartureSession& d, const DepartureRecordOptions& o) {
+  ordered_json out = ordered_json::array();
+  if (d.tracks.size() < 2 || o.calibrations.size() != d.tracks.size()) return out;
+  std::vector<std::unique_ptr<camera::Camera>> cams;
+  std::vector<std::vector<triangulate::SyncSample>> samples(d.tracks.size());
+  for (std::size_t i = 0; i < d.tracks.size(); ++i) {
+    cams.push_back(o.calibrations[i].MakeCamera());
+    const TimeNs offset =
+        o.triangulation.apply_clock_offsets ? FromSeconds(o.calibrations[i].fit.clock_offset_s) : 0;
+    for (const auto& ob : d.tracks[i].obs)
+      if (ob.state == io::DetectionState::kDetected && ob.fused == 1)
+        samples[i].push_back(
+            {ob.t + offset, ob.px, std::max(ob.sigma_px, o.triangulation.pixel_sigma_px)});
+  }
+  for (std::size_t i = 1; i < d.tracks.size(); ++i) {
+    const auto e =
+        triangulate::EstimateSyncOffset(*cams[0], samples[0], *cams[i], samples[i], o.sync);
+    const double period = FramePeriodS(samples[i]);
+    const bool off = e.trusted && period > 0 && std::abs(e.offset_s) > period;
+    if (off)
+      spdlog::warn(
+          "departure {}: camera '{}' is {:+.0f} ms ± {:.0f} out of step with '{}' (more than its "
+          "frame period, {:.0f} ms): its latency_ms or clock offset is wrong",
+          d.number, d.tracks[i].camera, e.offset_s * 1e3, e.sigma_s * 1e3, d.tracks[0].camera,
+          period * 1e3);
+    const auto num = [](double v) { return json::Number(v); };
+    out.push_back(
+        {{"camera", d.tracks[i].camera},
+         {"against", d.tracks[0].camera},
+         {"estimated", e.ok},
+         {"offset_s", e.ok ? num(e.offset_s) : ordered_json(nullptr)},
+         {"sigma_s", e.ok ? num(e.sigma_s) : ordered_json(nullptr)},
+         {"trusted", e.trusted},
+         {"beyond_frame_period", off},
+         {"pairs", e.pairs},
+         {"chi2_per_pair", e.ok ? num(e.chi2_per_pair) : ordered_json(nullptr)},
+         {"chi2_per_pair_as_stamped", e.ok ? num(e.chi2_per_pair_at_zero) : ordered_json(nullptr)},
+         {"note", e.why.empty() ? ordered_json(nullptr) : ordered_json(e.why)}});
+  }
+  return out;
+}
+
+namespace {
+
 std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o, TimeBase base,
                      const triangulate::JobResult& raw, const std::string& dir,
                      const std::vector<std::string>& names, bool has_configuration,
-                     const ordered_json& side) {
+                     const ordered_json& side, const ordered_json& sync) {
   ordered_json j;
   j["format"] = "deptrack-departure/1";
   j["number"] = d.number;
@@ -115,6 +173,7 @@ std::string Metadata(const DepartureSession& d, const DepartureRecordOptions& o,
   j["smoother_error"] =
       d.smoother_error.empty() ? ordered_json(nullptr) : ordered_json(d.smoother_error);
   j["raw_points"] = {{"rows", raw.summary.rows}, {"points", raw.summary.points}};
+  j["synchronisation"] = sync;
   j["camera_health"] = o.camera_health ? o.camera_health(d) : ordered_json(nullptr);
   j["side_camera"] = side;
   j["configuration"] = has_configuration ? ordered_json("configuration.toml") : nullptr;
@@ -256,9 +315,16 @@ std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecor
   const ordered_json side_json =
       side ? WriteSideBurst(*side, dir, base, o.side_camera ? o.side_camera->error() : "", names)
            : ordered_json(nullptr);
+  ordered_json sync = ordered_json::array();
+  try {
+    sync = CheckSynchronisation(d, o);
+  } catch (const std::exception& e) {  // a check that fails costs the check, not the departure
+    spdlog::error("departure {}: synchronisation check: {}", d.number, e.what());
+  }
+  if (o.sync_report) o.sync_report(sync);
   files::WriteFileAtomically(
       dir.File("departure.json"),
-      Metadata(d, o, base, raw, dir.temp_path(), names, has_configuration, side_json));
+      Metadata(d, o, base, raw, dir.temp_path(), names, has_configuration, side_json, sync));
   dir.Commit();
   return path;
 }

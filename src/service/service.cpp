@@ -38,6 +38,11 @@ struct Tally {
   int today = 0;
   int total = 0;
   std::string last_folder;
+  nlohmann::ordered_json last_sync = nullptr;  // the last departure's synchronisation check
+  void Sync(const nlohmann::ordered_json& s) {
+    const std::lock_guard lock(m);
+    last_sync = s;
+  }
   void Add(const std::string& folder) {
     const std::lock_guard lock(m);
     const std::string d = LocalDay(clock.Now());
@@ -188,6 +193,7 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally, outbox::Outb
   Running* self = r.get();
   ro.camera_health = [self](const pipeline::DepartureSession&) { return HealthSinceLast(*self); };
   ro.side_camera = r->side.get();
+  ro.sync_report = [&tally](const ordered_json& check) { tally.Sync(check); };
   r->health_base.resize(r->links.size());
   r->dropped_base.assign(r->links.size(), 0);
   r->recorder = std::make_unique<pipeline::DepartureRecorder>(
@@ -293,6 +299,7 @@ ordered_json Status(const ServiceSetup& s, Running* r, Tally& t, bool in_hours,
         {"today", today},
         {"total", t.total},
         {"last", t.last_folder.empty() ? ordered_json(nullptr) : ordered_json(t.last_folder)}};
+    j["synchronisation"] = t.last_sync;
   }
   if (out != nullptr) {
     try {

@@ -33,6 +33,7 @@
 #include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/triangulate/job.hpp"
+#include "deptrack/triangulate/sync.hpp"
 
 namespace deptrack::pipeline {
 
@@ -78,7 +79,20 @@ struct DepartureRecordOptions {
   // How long the writer waits for a burst still filling (a departure that
   // ended within a second of its start, or a stop) before saving what came.
   std::chrono::milliseconds side_wait{2000};
+  // The synchronisation check (CheckSynchronisation) and who hears its
+  // result (the service's status; writer thread). Null: nobody.
+  triangulate::SyncOptions sync;
+  std::function<void(const nlohmann::ordered_json&)> sync_report;
 };
+
+// How far each camera's stamps are out of step with the first camera's,
+// from the departure's fused detections (triangulate/sync.hpp): per camera
+// {camera, against, estimated, offset_s, sigma_s, trusted,
+// beyond_frame_period, pairs, chi2_per_pair, chi2_per_pair_as_stamped,
+// note}; a trusted offset beyond the camera's frame period is logged as a
+// warning. departure.json's "synchronisation".
+nlohmann::ordered_json CheckSynchronisation(const DepartureSession& d,
+                                            const DepartureRecordOptions& options);
 
 // "20130726T112913.200Z-001" for departure 1 whose first state is at
 // 2013-07-26T11:29:13.2Z ("T112913.200-001" on a time-of-day base).
