@@ -209,7 +209,8 @@ struct Pipeline::Impl {
     // Added to the ids of the tracker's tracks: a reset tracker's ids go on
     // after its predecessor's, so the fusion never mixes the two.
     int track_id_offset = 0;
-    int max_track_id = -1;  // as offset
+    int max_track_id = -1;   // as offset
+    std::string last_fault;  // under Impl::fault_mutex
     std::atomic<bool> stop_source{false};
     std::int64_t expected_frames = -1;
     double source_busy_s = 0, tracker_busy_s = 0;
@@ -251,9 +252,11 @@ struct Pipeline::Impl {
   std::atomic<std::int64_t> fusion_faults{0};
   mutable std::mutex fault_mutex;
   std::string last_fault;  // the last fault of any stage
-  void Fault(const std::string& where, const std::string& what) {
+  // A fault of the fusion (camera null) or of a camera's stage.
+  void Fault(Camera* camera, const std::string& what) {
     const std::lock_guard lock(fault_mutex);
-    last_fault = where + ": " + what;
+    last_fault = (camera ? camera->stream.name : std::string("fusion")) + ": " + what;
+    if (camera) camera->last_fault = what;
   }
   LatencyWindow latency;
   std::int64_t pending_frame_mono_ns = 0;  // fusion thread: the pending state's frame
@@ -318,7 +321,7 @@ struct Pipeline::Impl {
     if (n == 1 || n % 100 == 0)
       spdlog::error("{}: tracker fault (reset {}): {}; its tracks start afresh", c.stream.name, n,
                     what);
-    Fault(c.stream.name, what);
+    Fault(&c, what);
     std::vector<io::Observation2d> held;
     try {
       held = c.tracker->Flush();
@@ -383,7 +386,7 @@ struct Pipeline::Impl {
         const std::int64_t n = c.bad_frames.fetch_add(1) + 1;
         if (n == 1 || n % 100 == 0)
           spdlog::warn("{}: skipped ({} so far): {}", c.stream.name, n, *why);
-        Fault(c.stream.name, *why);
+        Fault(&c, *why);
         continue;
       }
       last_index = frame->index;
@@ -436,7 +439,7 @@ struct Pipeline::Impl {
       Release(c, held);
       for (auto& obs : held) c.observations->Push(std::move(obs));
     } catch (const std::exception& e) {
-      Fault(c.stream.name, e.what());
+      Fault(&c, e.what());
     }
     c.observations->Close();
   }
@@ -492,7 +495,7 @@ struct Pipeline::Impl {
   void FusionFault(const std::string& what, std::optional<fusion::FusedState>& pending) {
     const std::int64_t n = fusion_faults.fetch_add(1) + 1;
     if (fusion_error.empty()) fusion_error = what;
-    Fault("fusion", what);
+    Fault(nullptr, what);
     spdlog::error("fusion fault ({} so far): {}; {}", n, what,
                   open ? "the departure in progress is closed and written" : "it starts afresh");
     if (open) {
@@ -604,57 +607,54 @@ struct Pipeline::Impl {
   }
 
   // One merged observation through the fusion stage.
-  void Step(OrderedMerge<io::Observation2d>::Item& merged,
-            std::optional<fusion::FusedState>& pending, TimeNs end_after, TimeNs max_length) {
-    auto* item = &merged;
-    {
-      const int next = item->input;
-      io::Observation2d obs = std::move(item->value);
-      const TimeNs t = item->t;
-      if (item->late) {  // only after a live camera was given up on: recorded, not fused
-        if (IsTick(obs)) return;
-        ++cams[next]->late;
+  void Step(OrderedMerge<io::Observation2d>::Item& item, std::optional<fusion::FusedState>& pending,
+            TimeNs end_after, TimeNs max_length) {
+    const int next = item.input;
+    io::Observation2d obs = std::move(item.value);
+    const TimeNs t = item.t;
+    if (item.late) {  // only after a live camera was given up on: recorded, not fused
+      if (IsTick(obs)) return;
+      ++cams[next]->late;
+      obs.fused = 0;
+      Forward(next, t, std::move(obs));
+      return;
+    }
+    if (open && t - last_new_state_t > end_after) {
+      CloseDeparture(DepartureEnd::kTracksEnded, pending);
+    } else if (open && t - open->first_state_t > max_length) {
+      spdlog::warn("departure {} has lasted {:.0f} s: closed", departures_closed + 1,
+                   options.departure.max_length_s);
+      CloseDeparture(DepartureEnd::kTooLong, pending);
+    }
+    if (!open) TrimPreroll(t);
+    if (pending && t > pending->t) {
+      EmitState(*pending);
+      pending.reset();
+    }
+    if (IsTick(obs)) return;
+    bool in_track_order = true;
+    if (obs.state == io::DetectionState::kDetected) {
+      in_track_order = cams[next]->order.Accept(obs.track, t);
+      if (!in_track_order) {
+        ++cams[next]->unordered_in_track;
         obs.fused = 0;
-        Forward(next, t, std::move(obs));
+      }
+    }
+    if (in_track_order && obs.state == io::DetectionState::kDetected) {
+      const auto t0 = Clock::now();
+      try {
+        if (options.faults) options.faults->BeforeFuse(next, t);
+        obs.fused = Fuse(next, t, obs, pending) ? 1 : 0;
+      } catch (const std::exception& e) {
+        obs.fused = 0;
+        Forward(next, t, std::move(obs));  // recorded with the departure it closes
+        FusionFault(e.what(), pending);
+        fusion_busy_s += SecondsSince(t0);
         return;
       }
-      if (open && t - last_new_state_t > end_after) {
-        CloseDeparture(DepartureEnd::kTracksEnded, pending);
-      } else if (open && t - open->first_state_t > max_length) {
-        spdlog::warn("departure {} has lasted {:.0f} s: closed", departures_closed + 1,
-                     options.departure.max_length_s);
-        CloseDeparture(DepartureEnd::kTooLong, pending);
-      }
-      if (!open) TrimPreroll(t);
-      if (pending && t > pending->t) {
-        EmitState(*pending);
-        pending.reset();
-      }
-      if (IsTick(obs)) return;
-      bool in_track_order = true;
-      if (obs.state == io::DetectionState::kDetected) {
-        in_track_order = cams[next]->order.Accept(obs.track, t);
-        if (!in_track_order) {
-          ++cams[next]->unordered_in_track;
-          obs.fused = 0;
-        }
-      }
-      if (in_track_order && obs.state == io::DetectionState::kDetected) {
-        const auto t0 = Clock::now();
-        try {
-          if (options.faults) options.faults->BeforeFuse(next, t);
-          obs.fused = Fuse(next, t, obs, pending) ? 1 : 0;
-        } catch (const std::exception& e) {
-          obs.fused = 0;
-          Forward(next, t, std::move(obs));  // recorded with the departure it closes
-          FusionFault(e.what(), pending);
-          fusion_busy_s += SecondsSince(t0);
-          return;
-        }
-        fusion_busy_s += SecondsSince(t0);
-      }
-      Forward(next, t, std::move(obs));
+      fusion_busy_s += SecondsSince(t0);
     }
+    Forward(next, t, std::move(obs));
   }
 
   template <typename F>
@@ -676,35 +676,32 @@ struct Pipeline::Impl {
     }
   }
 
-  void Write(OutputItem& item_ref) {
-    auto* item = &item_ref;
-    {
-      if (auto* o = std::get_if<ObservationItem>(&*item)) {
-        if (options.keep_run_history) cams[o->camera]->track.obs.push_back(o->obs);
-        CallSink([&] { sink->OnObservation(o->camera, o->obs); });
-      } else if (auto* st = std::get_if<fusion::FusedState>(&*item)) {
-        CallSink([&] { sink->OnState(*st); });
-      } else if (auto* start = std::get_if<DepartureStartItem>(&*item)) {
-        CallSink([&] { sink->OnDepartureStart(start->number, start->t); });
-      } else {
-        const auto& d = *std::get<std::shared_ptr<const DepartureSession>>(*item);
-        if (options.keep_run_history) {
-          int segments = 0;
-          for (auto [from, to] :
-               {std::pair{&d.filtered, &run_filtered}, std::pair{&d.smoothed, &run_smoothed}}) {
-            for (fusion::FusedState s : *from) {
-              segments = std::max(segments, s.segment + 1);
-              s.segment += run_segments;
-              to->push_back(std::move(s));
-            }
+  void Write(OutputItem& item) {
+    if (auto* o = std::get_if<ObservationItem>(&item)) {
+      if (options.keep_run_history) cams[o->camera]->track.obs.push_back(o->obs);
+      CallSink([&] { sink->OnObservation(o->camera, o->obs); });
+    } else if (auto* st = std::get_if<fusion::FusedState>(&item)) {
+      CallSink([&] { sink->OnState(*st); });
+    } else if (auto* start = std::get_if<DepartureStartItem>(&item)) {
+      CallSink([&] { sink->OnDepartureStart(start->number, start->t); });
+    } else {
+      const auto& d = *std::get<std::shared_ptr<const DepartureSession>>(item);
+      if (options.keep_run_history) {
+        int segments = 0;
+        for (auto [from, to] :
+             {std::pair{&d.filtered, &run_filtered}, std::pair{&d.smoothed, &run_smoothed}}) {
+          for (fusion::FusedState s : *from) {
+            segments = std::max(segments, s.segment + 1);
+            s.segment += run_segments;
+            to->push_back(std::move(s));
           }
-          run_segments += segments;
         }
-        if (!d.smoother_error.empty() && first_smoother_error.empty())
-          first_smoother_error = d.smoother_error;
-        CallSink([&] { sink->OnDeparture(d); });
-        departures.fetch_add(1);
+        run_segments += segments;
       }
+      if (!d.smoother_error.empty() && first_smoother_error.empty())
+        first_smoother_error = d.smoother_error;
+      CallSink([&] { sink->OnDeparture(d); });
+      departures.fetch_add(1);
     }
   }
 };
@@ -823,10 +820,10 @@ PipelineResult Pipeline::Wait() {
   r.departures = im.departures.load();
   r.fusion_error = im.fusion_error;
   r.fusion_faults = im.fusion_faults.load();
-  for (auto& rep : r.cameras) {
+  {
     const std::lock_guard lock(im.fault_mutex);
-    if (rep.bad_frames + rep.tracker_resets > 0 && im.last_fault.rfind(rep.name + ": ", 0) == 0)
-      rep.last_fault = im.last_fault.substr(rep.name.size() + 2);
+    for (std::size_t i = 0; i < r.cameras.size(); ++i)
+      r.cameras[i].last_fault = im.cams[i]->last_fault;
   }
   if (r.fusion_error.empty() && !im.first_smoother_error.empty())
     r.fusion_error = "smoother: " + im.first_smoother_error;
