@@ -89,7 +89,7 @@ foreach(test_file ${DEPTRACK_TEST_FILES})
     # tracks it in real time: beside another test's service, cameras and
     # sanitizer on a 2-core machine it could not keep up (frames dropped
     # until the clip was nearly over). These two run alone.
-    set(alone "*CameraLostMidDeparture*")
+    set(alone "*CameraLostMidDeparture*:*RecoveredFromItsJournal*")
     gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${alone}"
       PROPERTIES TIMEOUT 300 COST ${cost})
     gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${alone}"

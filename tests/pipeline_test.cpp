@@ -10,9 +10,12 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <filesystem>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <set>
@@ -21,10 +24,13 @@
 #include <utility>
 
 #include "deptrack/core/error.hpp"
+#include "deptrack/pipeline/departure_record.hpp"
+#include "deptrack/pipeline/journal.hpp"
 #include "deptrack/plan/plan.hpp"
 #include "deptrack/sim/flight.hpp"
 #include "deptrack/site/site.hpp"
 #include "deptrack/track/start_region.hpp"
+#include "support/nominal.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::pipeline {
@@ -33,34 +39,7 @@ namespace {
 constexpr double kRateHz = 15.0;
 constexpr double kSpanM = 35.0;
 
-struct World {
-  site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
-  camera::Pinhole master = plan::MakeNominalCamera(site, "master");
-  camera::Pinhole remote = plan::MakeNominalCamera(site, "remote");
-  camera::ImageSize image = plan::NominalImageSize(site, "master");
-  std::vector<sim::StateEnu> states;
-  TimeNs t_begin = 0;  // first frame: airborne and in both images
-  World() {
-    sim::DepartureOptions o;
-    o.t0 = FromSeconds(1.7e9);
-    o.rate_hz = 60;
-    o.duration_s = 90;
-    o.rotate_speed_mps = 70;
-    o.climb_speed_mps = 80;
-    o.climb_gradient = 0.06;
-    o.jitter_accel_mps2 = 0.05;
-    states = sim::SimulateDeparture(site.Runway(), o);
-    for (const auto& s : states) {
-      const auto a = master.Project(s.p_enu_m), b = remote.Project(s.p_enu_m);
-      // From lift-off, when the aircraft rises into both images.
-      if (a && b && image.Contains(*a - Eigen::Vector2d(0, 10)) &&
-          image.Contains(*b - Eigen::Vector2d(0, 10)) && image.Contains(*a) && image.Contains(*b)) {
-        t_begin = s.t;
-        break;
-      }
-    }
-  }
-};
+using World = testing::NominalDeparture;
 
 const World& TheWorld() {
   static const World w;
@@ -577,7 +556,11 @@ TEST(Pipeline, LiveADepartureClosesWhenEveryCameraHasGoneQuiet) {
   auto streams = BlockingStreams(90);
   PipelineOptions opts;
   opts.live = true;
-  opts.max_merge_wait = std::chrono::milliseconds(100);
+  // Long enough that a camera whose tracker a loaded machine holds back is
+  // still waited for (a shorter wait would leave its detections unfused:
+  // the test would measure the machine); the departure closes by the
+  // cameras' silence, which needs no wait.
+  opts.max_merge_wait = std::chrono::milliseconds(10000);
   opts.departure.end_after_s = 1.0;
   RecordingSink sink({0.0, 0.1});
   Pipeline p(std::move(streams), opts, &sink);
@@ -612,6 +595,164 @@ TEST(Pipeline, InvalidOptionsAndMissingPartsAreConfigErrors) {
     EXPECT_NE(o.Validate().find("departure."), std::string::npos) << o.Validate();
     EXPECT_THROW(RunPipeline(Streams(5), o, nullptr), ConfigError);
   }
+}
+
+// ---------------------------------------------------------------------------
+// The departure journal.
+
+io::Observation2d Obs(TimeNs t, std::int64_t frame, double u) {
+  io::Observation2d o;
+  o.t = t;
+  o.frame = frame;
+  o.px = {u, 200.25};
+  o.area_px = 40.5;
+  o.bbox = {10, 20, 8, 6};
+  o.sigma_px = 0.125;
+  o.track = 3;
+  o.fused = 1;
+  return o;
+}
+
+fusion::FusedState StateAt(TimeNs t, double e) {
+  fusion::FusedState s;
+  s.t = t;
+  s.p_enu_m = {e, 2000.5, 120.25};
+  s.v_enu_mps = {1, 70, 4};
+  s.p_cov_m2 = Eigen::Matrix3d::Identity() * 2.5;
+  s.p_cov_m2(0, 1) = s.p_cov_m2(1, 0) = 0.5;
+  s.v_cov = Eigen::Matrix3d::Identity() * 0.25;
+  s.segment = 0;
+  s.n_updates = 2;
+  s.cameras = "master+remote";
+  s.size_m = 38.5;
+  return s;
+}
+
+// What a journal holds is what was put in, to the bit: the departure's
+// start, its preroll and every observation and state after it; a line cut
+// off by a power cut is not read, a damaged one ends the reading where it
+// is and says where, and a finished journal is gone.
+TEST(DepartureJournal, HoldsTheOpenDepartureAndReadsBackWhatWasWholeWhenCut) {
+  testing::TempDir dir;
+  const std::string path = (dir.path() / "j").string();
+  const TimeNs t0 = 1'700'000'000 * kNsPerSecond;
+  {
+    DepartureJournal j(path, /*sync_every_s=*/0.0);
+    std::vector<io::Track2d> preroll(2);
+    preroll[0].camera = "master";
+    preroll[1].camera = "remote";
+    preroll[0].obs.push_back(Obs(t0 - kNsPerSecond, 1, 100.5));
+    j.Start(4, t0, preroll);
+    j.Observation(1, Obs(t0 + 10'000'000, 7, 300.75));
+    j.State(StateAt(t0 + 20'000'000, 11.5));
+    j.Observation(0, Obs(t0 + 30'000'000, 2, 101.5));
+    j.State(StateAt(t0 + 40'000'000, 12.5));
+  }  // a crash: no Finish
+  std::string error;
+  auto d = DepartureJournal::Recover(path, &error);
+  ASSERT_TRUE(d.has_value());
+  EXPECT_TRUE(error.empty()) << error;
+  EXPECT_EQ(d->number, 4);
+  EXPECT_EQ(d->end, DepartureEnd::kRecovered);
+  ASSERT_EQ(d->tracks.size(), 2u);
+  EXPECT_EQ(d->tracks[1].camera, "remote");
+  ASSERT_EQ(d->tracks[0].obs.size(), 2u);
+  const auto& o = d->tracks[0].obs[0];
+  EXPECT_EQ(o.t, t0 - kNsPerSecond);
+  EXPECT_EQ(o.px, Eigen::Vector2d(100.5, 200.25));
+  EXPECT_EQ(o.bbox.width, 8);
+  EXPECT_EQ(o.sigma_px, 0.125);
+  EXPECT_EQ(o.track, 3);
+  EXPECT_EQ(o.fused, 1);
+  ASSERT_EQ(d->filtered.size(), 2u);
+  EXPECT_EQ(d->filtered[1].p_enu_m, StateAt(0, 12.5).p_enu_m);
+  EXPECT_EQ(d->filtered[1].p_cov_m2, StateAt(0, 12.5).p_cov_m2);
+  EXPECT_EQ(d->filtered[1].cameras, "master+remote");
+  EXPECT_EQ(d->first_state_t, t0 + 20'000'000);
+  EXPECT_EQ(d->last_state_t, t0 + 40'000'000);
+
+  // Cut in the middle of the last line: it is not read.
+  const std::string text = testing::ReadFile(path);
+  std::ofstream(path, std::ios::trunc) << text.substr(0, text.size() - 20);
+  d = DepartureJournal::Recover(path, &error);
+  ASSERT_TRUE(d.has_value());
+  EXPECT_EQ(d->filtered.size(), 1u);
+  EXPECT_TRUE(error.empty()) << error;
+  // A damaged line: read up to it, and it is named.
+  std::ofstream(path, std::ios::trunc) << text.substr(0, text.find('\n') + 1) << "{not json\n"
+                                       << text.substr(text.find('\n') + 1);
+  d = DepartureJournal::Recover(path, &error);
+  ASSERT_TRUE(d.has_value());
+  EXPECT_TRUE(d->filtered.empty());
+  EXPECT_NE(error.find(path + ":2:"), std::string::npos) << error;
+  DepartureJournal(path).Finish();
+  EXPECT_FALSE(std::filesystem::exists(path));
+  EXPECT_FALSE(DepartureJournal::Recover(path, &error).has_value());
+}
+
+// The recorder journals the departure it is told of; a new recorder on
+// the same folder (the service restarted after a crash) writes it, marked
+// recovered, with the observations from its preroll on and its states, no
+// smoothed track, and removes the journal; a departure written ends its
+// journal.
+TEST(DepartureJournal, TheRecorderWritesTheDepartureACrashLeftOpen) {
+  testing::TempDir dir;
+  const auto& w = TheWorld();
+  DepartureRecordOptions o;
+  o.root = (dir.path() / "departures").string();
+  o.site = &w.site;
+  for (const char* name : {"master", "remote"}) {
+    camera::CameraCalibration cal;
+    cal.name = name;
+    cal.image = w.image;
+    cal.pinhole = (std::string(name) == "master" ? w.master : w.remote).params();
+    cal.frame_origin = w.site.Frame().origin();
+    o.calibrations.push_back(cal);
+  }
+  o.journal = true;
+  o.preroll_s = 2.0;
+  const TimeNs t0 = w.t_begin;
+  {
+    DepartureRecorder r(o);
+    for (int i = 0; i < 100; ++i)
+      r.OnObservation(i % 2, Obs(t0 - FromSeconds(5.0) + TimeNs{i} * 40'000'000, i, 100 + i));
+    r.OnDepartureStart(1, t0);
+    for (int i = 0; i < 30; ++i) {
+      r.OnObservation(i % 2, Obs(t0 + TimeNs{i} * 33'000'000, 200 + i, 300 + i));
+      r.OnState(StateAt(t0 + TimeNs{i} * 33'000'000, 10.0 + i));
+    }
+  }  // the crash
+  ASSERT_TRUE(
+      std::filesystem::exists(std::filesystem::path(o.root) / DepartureRecorder::kJournalName));
+  DepartureRecorder again(o);
+  ASSERT_FALSE(again.recovered().empty());
+  EXPECT_FALSE(
+      std::filesystem::exists(std::filesystem::path(o.root) / DepartureRecorder::kJournalName));
+  const auto meta = nlohmann::json::parse(testing::ReadFile(again.recovered() + "/departure.json"));
+  EXPECT_EQ(meta["end"], "recovered");
+  EXPECT_EQ(meta["states"]["filtered"], 30);
+  EXPECT_FALSE(std::filesystem::exists(again.recovered() + "/smoothed.csv"));
+  // The preroll: 2 s before the first state (observations 40 ms apart, the
+  // cameras alternating), then the 30 after.
+  int preroll = 0, total = 0;
+  for (const auto& cam : meta["cameras"]) total += cam["observations"].get<int>();
+  for (int i = 0; i < 100; ++i) preroll += 5.0 - i * 0.04 <= 2.0 + 1e-9;
+  EXPECT_EQ(total, preroll + 30);
+  // A departure written ends its journal.
+  again.OnDepartureStart(2, t0 + FromSeconds(60));
+  again.OnState(StateAt(t0 + FromSeconds(60), 1.0));
+  ASSERT_TRUE(
+      std::filesystem::exists(std::filesystem::path(o.root) / DepartureRecorder::kJournalName));
+  DepartureSession d;
+  d.number = 2;
+  d.first_state_t = d.last_state_t = t0 + FromSeconds(60);
+  d.tracks.resize(2);
+  d.tracks[0].camera = "master";
+  d.tracks[1].camera = "remote";
+  d.filtered = d.smoothed = {StateAt(t0 + FromSeconds(60), 1.0)};
+  again.OnDeparture(d);
+  EXPECT_FALSE(
+      std::filesystem::exists(std::filesystem::path(o.root) / DepartureRecorder::kJournalName));
 }
 
 }  // namespace

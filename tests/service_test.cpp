@@ -886,5 +886,57 @@ TEST(Service, ADepartureThatEndedSurvivesASigkillAndTheRestartCountsIt) {
   EXPECT_EQ(service->Wait(30), 0) << testing::ReadFile(log + ".2");
 }
 
+// kill -9 with a departure open: the restarted service writes it from its
+// journal, marked recovered, losing at most its last second (what the
+// journal had not yet flushed), and the journal goes.
+TEST(Service, ADepartureOpenAtASigkillIsRecoveredFromItsJournalOnTheRestart) {
+  const auto urls = CameraUrls();
+  Installation inst(Clip().cals, urls);
+  const std::string log = (inst.dir.path() / "service.log").string();
+  const std::string status = (inst.dir.path() / "data" / "status.json").string();
+  const fs::path root = inst.dir.path() / "data" / "departures";
+  auto service = std::make_unique<testing::ChildProcess>(
+      std::vector<std::string>{Binary(), "run", "--config", inst.Path()}, log);
+  ASSERT_TRUE(WaitUntil([&] { return Status(status).contains("cameras"); }, 20))
+      << testing::ReadFile(log);
+  // The 20 s clip: states for some seconds however late a loaded machine
+  // has the first.
+  std::vector<std::unique_ptr<testing::ChildProcess>> cameras;
+  for (std::size_t i = 0; i < urls.size(); ++i)
+    cameras.push_back(StartCamera(inst, urls[i], i, 0.0, LongClip()));
+  const auto states = [&] {
+    const auto j = Status(status);
+    return j.contains("latency_ms") ? j["latency_ms"]["samples"].get<std::int64_t>() : 0;
+  };
+  ASSERT_TRUE(WaitUntil([&] { return states() >= 120; }, 60)) << testing::ReadFile(log);
+  ASSERT_TRUE(fs::exists(root / ".open-departure.journal"));
+  const std::int64_t before_kill = states();
+  service->Kill();
+  cameras.clear();
+  EXPECT_TRUE(DepartureFolders(root).empty());
+  service = std::make_unique<testing::ChildProcess>(
+      std::vector<std::string>{Binary(), "run", "--config", inst.Path()}, log + ".2");
+  ASSERT_TRUE(WaitUntil([&] { return DepartureFolders(root).size() == 1; }, 20))
+      << testing::ReadFile(log + ".2");
+  const fs::path folder = DepartureFolders(root).front();
+  ExpectComplete(folder);
+  const auto meta = nlohmann::json::parse(testing::ReadFile((folder / "departure.json").string()));
+  EXPECT_EQ(meta["end"], "recovered") << meta.dump(2);
+  EXPECT_EQ(meta["complete"], false);
+  // Every state but those of the last second (two cameras at 15 fps, one
+  // state each frame), and the status's staleness (0.2 s).
+  EXPECT_GE(meta["states"]["filtered"].get<std::int64_t>(), before_kill - 40) << meta.dump(2);
+  EXPECT_EQ(meta["states"]["smoothed"], 0);
+  EXPECT_FALSE(fs::exists(folder / "smoothed.csv"));  // the analysis takes filtered.csv
+  EXPECT_TRUE(fs::exists(folder / "filtered.csv"));
+  EXPECT_GE(meta["states"]["filtered"].get<std::int64_t>(), 80);
+  for (const auto& cam : meta["cameras"]) EXPECT_GT(cam["detections"].get<int>(), 30) << cam;
+  EXPECT_FALSE(fs::exists(root / ".open-departure.journal"));
+  EXPECT_NE(testing::ReadFile(log + ".2").find("recovered from its journal"), std::string::npos);
+  ASSERT_TRUE(WaitUntil([&] { return Status(status)["departures"]["total"] == 1; }, 10));
+  service->Signal(SIGTERM);
+  EXPECT_EQ(service->Wait(30), 0) << testing::ReadFile(log + ".2");
+}
+
 }  // namespace
 }  // namespace deptrack::service

@@ -25,6 +25,7 @@
 #include "deptrack/triangulate/sync.hpp"
 #include "deptrack/triangulate/systematic.hpp"
 #include "support/camera_harness.hpp"
+#include "support/nominal.hpp"
 #include "support/support.hpp"
 
 namespace deptrack::triangulate {
@@ -983,37 +984,13 @@ TEST(Systematic, SizeFromTheDetectionsBoxesIsTheirNinetiethPercentileExtent) {
 // A KOKC departure (the nominal cameras) seen by both at `rate_hz`, the
 // remote's frames exposed `phase_s` after the master's and its stamps
 // `late_s` behind (stamp = exposure - late_s), pixels with noise `sigma_px`.
-struct SyncCase {
-  site::Site site = site::LoadSite(testing::RepoPath("config/kokc_17r.toml"));
-  camera::Pinhole master = plan::MakeNominalCamera(site, "master");
-  camera::Pinhole remote = plan::MakeNominalCamera(site, "remote");
-  camera::ImageSize image = plan::NominalImageSize(site, "master");
-  std::vector<sim::StateEnu> states;
-  TimeNs t_in = 0;  // airborne and in both images
-  SyncCase() {
-    sim::DepartureOptions o;
-    o.t0 = FromSeconds(1.7e9);
-    o.rate_hz = 100;
-    o.duration_s = 90;
-    o.rotate_speed_mps = 70;
-    o.climb_speed_mps = 80;
-    o.climb_gradient = 0.06;
-    states = sim::SimulateDeparture(site.Runway(), o);
-    for (const auto& s : states) {
-      const auto a = master.Project(s.p_enu_m), b = remote.Project(s.p_enu_m);
-      if (a && b && image.Contains(*a - Eigen::Vector2d(0, 10)) &&
-          image.Contains(*b - Eigen::Vector2d(0, 10)) && image.Contains(*a) && image.Contains(*b)) {
-        t_in = s.t;
-        break;
-      }
-    }
-  }
+struct SyncCase : testing::NominalDeparture {
   std::vector<SyncSample> Samples(const camera::Pinhole& cam, double rate_hz, double phase_s,
                                   double late_s, double sigma_px, std::mt19937& rng, double from_s,
                                   double seconds) const {
     std::normal_distribution<double> noise(0, sigma_px);
     std::vector<SyncSample> out;
-    const TimeNs t0 = t_in + FromSeconds(from_s + phase_s);
+    const TimeNs t0 = t_begin + FromSeconds(from_s + phase_s);
     for (int i = 0; i < static_cast<int>(seconds * rate_hz); ++i) {
       const TimeNs t = t0 + FromSeconds(i / rate_hz);
       const auto px = cam.Project(sim::InterpolateState(states, t).p_enu_m);
@@ -1084,10 +1061,10 @@ TEST(Sync, NoMotionIsNotTrustedAndTooFewPairsIsNoEstimate) {
   const SyncCase& c = TheSyncCase();
   std::mt19937 rng(5);
   std::normal_distribution<double> noise(0, 0.5);
-  const Eigen::Vector3d p = sim::InterpolateState(c.states, c.t_in + FromSeconds(3)).p_enu_m;
+  const Eigen::Vector3d p = sim::InterpolateState(c.states, c.t_begin + FromSeconds(3)).p_enu_m;
   std::vector<SyncSample> a, b;
   for (int i = 0; i < 150; ++i) {
-    const TimeNs t = c.t_in + FromSeconds(i / 15.0);
+    const TimeNs t = c.t_begin + FromSeconds(i / 15.0);
     a.push_back({t, *c.master.Project(p) + Eigen::Vector2d(noise(rng), noise(rng)), 0.5});
     b.push_back({t + FromSeconds(0.02),
                  *c.remote.Project(p) + Eigen::Vector2d(noise(rng), noise(rng)), 0.5});

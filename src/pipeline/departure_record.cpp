@@ -221,10 +221,11 @@ std::vector<std::string> WriteTrackProducts(
     const std::function<std::string(std::string_view)>& file,
     const std::vector<io::Track2d>& tracks, const triangulate::JobResult& raw,
     const std::vector<fusion::FusedState>& filtered,
-    const std::vector<fusion::FusedState>& smoothed, const site::Site& site) {
+    const std::vector<fusion::FusedState>& smoothed, const site::Site& site, bool write_smoothed) {
   std::vector<std::string> cameras;
   for (const auto& t : tracks) cameras.push_back(t.camera);
-  const std::vector<std::string> names = TrackProductNames(cameras);
+  std::vector<std::string> names = TrackProductNames(cameras);
+  if (!write_smoothed) names.pop_back();
   for (std::size_t i = 0; i < tracks.size(); ++i) io::WriteTrack2dCsv(file(names[i]), tracks[i]);
   const auto frame = site.Frame();
   const auto runway = site.Runway();
@@ -232,7 +233,8 @@ std::vector<std::string> WriteTrackProducts(
   const std::size_t k = tracks.size();
   triangulate::WritePointsCsv(file(names[k]), raw.rows, base, frame, runway);
   fusion::WriteFusedCsv(file(names[k + 1]), filtered, frame, runway, base, "filtered");
-  fusion::WriteFusedCsv(file(names[k + 2]), smoothed, frame, runway, base, "smoothed");
+  if (write_smoothed)
+    fusion::WriteFusedCsv(file(names[k + 2]), smoothed, frame, runway, base, "smoothed");
   return names;
 }
 
@@ -299,9 +301,12 @@ std::string WriteDepartureFolder(const DepartureSession& d, const DepartureRecor
 
   files::AtomicDirectory dir(path);
   const auto raw = RawPoints(o.calibrations, d.tracks, *o.site, o.triangulation);
+  // A departure recovered from its journal has no smoothed track (the
+  // smoother needs the filter that made it): no smoothed.csv, so that the
+  // analysis takes its filtered states.
   std::vector<std::string> names =
       WriteTrackProducts([&](std::string_view n) { return dir.File(n); }, d.tracks, raw, d.filtered,
-                         d.smoothed, *o.site);
+                         d.smoothed, *o.site, d.end != DepartureEnd::kRecovered);
   // The site as it was when recorded (its effective values, which
   // site::SiteFromToml reads back unchanged), so the departure can be
   // analysed wherever it goes (`deptrack analyze`, `deptrack archive`).
@@ -338,10 +343,87 @@ DepartureRecorder::DepartureRecorder(DepartureRecordOptions options, Handoff han
   if (unfinished_removed_ > 0)
     spdlog::warn("{}: removed {} departure folder(s) whose writing was cut off", options_.root,
                  unfinished_removed_);
+  if (options_.journal) {
+    journal_ =
+        std::make_unique<DepartureJournal>((fs::path(options_.root) / kJournalName).string());
+    recent_.resize(options_.calibrations.size());
+    Recover();
+  }
 }
 
-void DepartureRecorder::OnDepartureStart(int, TimeNs t) {
+// The departure a crash left open: written from its journal, marked
+// recovered; the journal goes only once the folder is written.
+void DepartureRecorder::Recover() {
+  std::string damage;
+  auto d = DepartureJournal::Recover(journal_->path(), &damage);
+  if (!damage.empty()) spdlog::warn("departure journal: {}", damage);
+  if (!d) {
+    if (fs::exists(journal_->path())) journal_->Finish();  // nothing in it to keep
+    return;
+  }
+  if (d->filtered.empty() || d->tracks.size() != options_.calibrations.size()) {
+    spdlog::warn(
+        "departure journal {}: departure {} has {} states and {} cameras (this "
+        "configuration: {}); nothing to write",
+        journal_->path(), d->number, d->filtered.size(), d->tracks.size(),
+        options_.calibrations.size());
+    journal_->Finish();
+    return;
+  }
+  // The cameras' health is the new run's, not the crashed one's.
+  DepartureRecordOptions o = options_;
+  o.camera_health = nullptr;
+  try {
+    recovered_ = WriteDepartureFolder(*d, o);
+  } catch (const std::exception& e) {
+    // The journal stays for the next start.
+    spdlog::error("departure journal {}: the departure left open could not be written: {}",
+                  journal_->path(), e.what());
+    return;
+  }
+  spdlog::warn(
+      "departure {} was open when the service stopped unexpectedly: recovered from its "
+      "journal ({} states, not smoothed): {}",
+      d->number, d->filtered.size(), recovered_);
+  journal_->Finish();
+  folders_.push_back(recovered_);
+  if (handoff_) handoff_(recovered_, *d);
+}
+
+void DepartureRecorder::OnObservation(int camera, const io::Observation2d& obs) {
+  if (!journal_) return;
+  if (journal_->open()) {
+    journal_->Observation(camera, obs);
+    return;
+  }
+  // No departure open: what its preroll may need (a little more: the
+  // cameras' clocks differ by their offsets).
+  auto& r = recent_.at(static_cast<std::size_t>(camera));
+  r.push_back(obs);
+  const TimeNs keep = FromSeconds(options_.preroll_s + 2.0);
+  while (!r.empty() && obs.t - r.front().t > keep) r.pop_front();
+}
+
+void DepartureRecorder::OnState(const fusion::FusedState& state) {
+  if (journal_) journal_->State(state);
+}
+
+void DepartureRecorder::OnDepartureStart(int number, TimeNs t) {
   if (options_.side_camera) options_.side_camera->Trigger(t);
+  if (!journal_) return;
+  std::vector<io::Track2d> preroll(options_.calibrations.size());
+  const TimeNs from = t - FromSeconds(options_.preroll_s);
+  for (std::size_t i = 0; i < preroll.size(); ++i) {
+    preroll[i].camera = options_.calibrations[i].name;
+    const TimeNs offset = options_.triangulation.apply_clock_offsets
+                              ? FromSeconds(options_.calibrations[i].fit.clock_offset_s)
+                              : 0;
+    preroll[i].base = TimeBase::kUnixEpoch;  // the journal is the live service's: UTC stamps
+    for (const auto& o : recent_[i])
+      if (o.t + offset >= from) preroll[i].obs.push_back(o);
+    recent_[i].clear();
+  }
+  journal_->Start(number, t, preroll);
 }
 
 void DepartureRecorder::OnDeparture(const DepartureSession& d) {
@@ -351,6 +433,7 @@ void DepartureRecorder::OnDeparture(const DepartureSession& d) {
     side = options_.side_camera->Take();
   }
   const std::string folder = WriteDepartureFolder(d, options_, side ? &*side : nullptr);
+  if (journal_) journal_->Finish();
   folders_.push_back(folder);
   spdlog::info("departure {} ({}, {} states): {}", d.number, ToString(d.end), d.smoothed.size(),
                folder);

@@ -161,6 +161,8 @@ std::string_view ToString(DepartureEnd e) {
       return "stream-ended";
     case DepartureEnd::kFusionFault:
       return "fusion-fault";
+    case DepartureEnd::kRecovered:
+      return "recovered";
   }
   return "?";
 }

@@ -194,6 +194,9 @@ std::unique_ptr<Running> Start(const ServiceSetup& s, Tally& tally, outbox::Outb
   ro.camera_health = [self](const pipeline::DepartureSession&) { return HealthSinceLast(*self); };
   ro.side_camera = r->side.get();
   ro.sync_report = [&tally](const ordered_json& check) { tally.Sync(check); };
+  // The departure in progress survives a crash (journal.hpp).
+  ro.journal = true;
+  ro.preroll_s = s.config.computation.departure.preroll_s;
   r->health_base.resize(r->links.size());
   r->dropped_base.assign(r->links.size(), 0);
   r->recorder = std::make_unique<pipeline::DepartureRecorder>(

@@ -22,13 +22,16 @@
 //   folder, site.toml among them: the site's effective values).
 
 #include <chrono>
+#include <deque>
 #include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "deptrack/camera/calibration_file.hpp"
+#include "deptrack/pipeline/journal.hpp"
 #include "deptrack/pipeline/pipeline.hpp"
 #include "deptrack/pipeline/side_camera.hpp"
 #include "deptrack/site/site.hpp"
@@ -48,14 +51,16 @@ triangulate::JobResult RawPoints(const std::vector<camera::CameraCalibration>& c
                                  const triangulate::JobOptions& options);
 
 // Writes <camera>_track2d.csv per track, points.csv, filtered.csv and
-// smoothed.csv to file(name); returns the names written, in that order.
+// (with write_smoothed) smoothed.csv to file(name); returns the names
+// written, in that order.
 // The time base is the first track's. Throws InputError when a file cannot
 // be written.
 std::vector<std::string> WriteTrackProducts(
     const std::function<std::string(std::string_view)>& file,
     const std::vector<io::Track2d>& tracks, const triangulate::JobResult& raw,
     const std::vector<fusion::FusedState>& filtered,
-    const std::vector<fusion::FusedState>& smoothed, const site::Site& site);
+    const std::vector<fusion::FusedState>& smoothed, const site::Site& site,
+    bool write_smoothed = true);
 
 // The file names WriteTrackProducts writes for these cameras.
 std::vector<std::string> TrackProductNames(const std::vector<std::string>& cameras);
@@ -83,6 +88,12 @@ struct DepartureRecordOptions {
   // result (the service's status; writer thread). Null: nobody.
   triangulate::SyncOptions sync;
   std::function<void(const nlohmann::ordered_json&)> sync_report;
+  // Journal the departure in progress (journal.hpp) as
+  // root/.open-departure.journal, and write the one a crash left at the
+  // start. Its preroll: observations from this long before a departure's
+  // first state (DepartureOptions::preroll_s), seconds.
+  bool journal = false;
+  double preroll_s = 5.0;
 };
 
 // How far each camera's stamps are out of step with the first camera's,
@@ -115,16 +126,24 @@ class DepartureRecorder final : public Sink {
   // (a kill or a power cut) from options.root. Throws ConfigError as
   // WriteDepartureFolder.
   explicit DepartureRecorder(DepartureRecordOptions options, Handoff handoff = {});
-  void OnObservation(int, const io::Observation2d&) override {}
-  void OnState(const fusion::FusedState&) override {}
+  void OnObservation(int camera, const io::Observation2d& obs) override;
+  void OnState(const fusion::FusedState& state) override;
   void OnDepartureStart(int number, TimeNs t) override;
   void OnDeparture(const DepartureSession& d) override;
   const std::vector<std::string>& folders() const { return folders_; }
   int unfinished_removed() const { return unfinished_removed_; }
+  // The folder of the departure a crash left in the journal, written at
+  // construction (empty: there was none).
+  const std::string& recovered() const { return recovered_; }
+  static constexpr const char* kJournalName = ".open-departure.journal";
 
  private:
+  void Recover();
   DepartureRecordOptions options_;
   Handoff handoff_;
+  std::unique_ptr<DepartureJournal> journal_;
+  std::vector<std::deque<io::Observation2d>> recent_;  // per camera, for the journal's preroll
+  std::string recovered_;
   std::vector<std::string> folders_;
   int unfinished_removed_ = 0;
 };

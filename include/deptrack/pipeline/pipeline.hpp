@@ -95,8 +95,9 @@ enum class DepartureEnd {
   kTooLong,      // it lasted max_length_s: closed and marked
   kStreamEnded,  // the input ended (end of the videos, or a stop)
   kFusionFault,  // the fusion failed on it: written with what it had (DepartureSession::fault)
+  kRecovered,    // written after a crash from its journal (journal.hpp): not smoothed
 };
-// "tracks-ended", "too-long", "stream-ended", "fusion-fault"
+// "tracks-ended", "too-long", "stream-ended", "fusion-fault", "recovered"
 std::string_view ToString(DepartureEnd e);
 
 struct DepartureOptions {
