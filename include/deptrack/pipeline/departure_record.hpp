@@ -4,17 +4,18 @@
 // detections, the filtered and the smoothed 3-D track. A departure is one
 // folder, written atomically (files::AtomicDirectory), with a metadata file
 // (departure.json) that says what it is and what made it, and the
-// configuration it was recorded with.
+// computation it was recorded with (configuration.toml, computation.hpp).
 //
 // departure.json (format "deptrack-departure/1"):
 //   number, first_state_utc, last_state_utc, duration_s, end
-//   ("tracks-ended", "too-long", "stream-ended"), complete (false when it
-//   was closed for its length or by the end of the stream), software
+//   ("tracks-ended", "too-long", "stream-ended", "fusion-fault",
+//   "recovered"), complete (true only for "tracks-ended"), software
 //   {name, version}, written_utc, site {name, file, sha256},
 //   calibrations [{camera, file, sha256, clock_offset_s}], cameras [{name,
 //   observations, detections, coasting, fused}], fusion {...FilterStats},
-//   association {...AssociationStats}, states {filtered, smoothed},
-//   smoother_error, raw_points {rows, points}, camera_health (what the
+//   association {...AssociationStats}, states {filtered, smoothed}, fault,
+//   smoother_error, raw_points {rows, points}, synchronisation
+//   (CheckSynchronisation), camera_health (what the
 //   options' camera_health gave, or null), side_camera (null without one,
 //   else {name, trigger_utc, wanted, complete, error, frames [{file, index,
 //   utc}]}: the side camera's burst, side_NN.jpg), configuration (file name
