@@ -21,6 +21,7 @@
 #include "deptrack/core/error.hpp"
 #include "deptrack/core/hash.hpp"
 #include "deptrack/pipeline/computation.hpp"
+#include "deptrack/service/config.hpp"
 #include "deptrack/sim/render.hpp"
 #include "deptrack/sim/scenario.hpp"
 #include "support/clip.hpp"
@@ -176,7 +177,7 @@ TEST(Replay, TheComputationAFolderKeepsReadsBackAsTheSameComputation) {
   const auto error_of = [&](const std::string& body) {
     const std::string bad = dir.Write("bad.toml", body);
     try {
-      LoadComputation(bad);
+      LoadComputation(bad, {}, service::ServiceTables());
     } catch (const ConfigError& e) {
       return std::string(e.what());
     }

@@ -14,6 +14,7 @@
 #include "deptrack/calib/site_consistency.hpp"
 #include "deptrack/core/error.hpp"
 #include "deptrack/pipeline/replay.hpp"
+#include "deptrack/service/config.hpp"
 #include "deptrack/video/stamps.hpp"
 
 namespace deptrack::app {
@@ -104,7 +105,8 @@ int Run(const Options& o) {
   const site::Site site = site::LoadSite(o.site);
   for (size_t i = 0; i < cals.size(); ++i)
     calib::CheckCalibrationAgainstSite(cals[i], o.calibs[i], site);
-  ro.computation = pipeline::LoadComputation(o.config, Overrides(o));
+  // A service configuration's own tables are passed over.
+  ro.computation = pipeline::LoadComputation(o.config, Overrides(o), service::ServiceTables());
   ro.realtime = o.realtime;
   ro.out_dir = o.out;
   ro.calibration_files = o.calibs;

@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <set>
 #include <sstream>
 
 #include "core/toml_reader.hpp"
@@ -36,10 +35,6 @@ constexpr double kModelResidualAlong = 0.015;
 constexpr double kModelResidualAcross = 0.005;
 
 double SizeOf(const sim::AircraftType& t) { return std::max(t.length_m, t.span_m); }
-
-// The tables of a service configuration that are not the computation's.
-const std::set<std::string, std::less<>> kServiceTables = {"service", "hours", "camera",
-                                                           "side_camera", "outbox"};
 
 }  // namespace
 
@@ -178,7 +173,8 @@ std::string ComputationToml(const Computation& c) {
   return out.str();
 }
 
-Computation LoadComputation(const std::string& path, const toml::table& overrides) {
+Computation LoadComputation(const std::string& path, const toml::table& overrides,
+                            const std::vector<std::string>& other_tables) {
   toml::table doc;
   const std::string name = path.empty() ? std::string("the defaults") : path;
   if (!path.empty()) {
@@ -188,7 +184,7 @@ Computation LoadComputation(const std::string& path, const toml::table& override
   }
   const auto& mine = ComputationTables();
   for (auto&& [key, node] : doc) {
-    if (kServiceTables.count(key.str()) ||
+    if (std::find(other_tables.begin(), other_tables.end(), key.str()) != other_tables.end() ||
         std::find(mine.begin(), mine.end(), key.str()) != mine.end())
       continue;
     throw ConfigError(fmt::format("{}: unknown table '{}' (the computation's tables: [{}])",

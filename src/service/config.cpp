@@ -85,6 +85,12 @@ SideCameraConfig ReadSideCamera(const toml::table& t, const std::string& path,
 
 }  // namespace
 
+const std::vector<std::string>& ServiceTables() {
+  static const std::vector<std::string> kTables = {"service", "hours", "camera", "side_camera",
+                                                   "outbox"};
+  return kTables;
+}
+
 ServiceConfig LoadServiceConfig(const std::string& path) {
   ServiceConfig c;
   c.file = path;
@@ -92,10 +98,9 @@ ServiceConfig LoadServiceConfig(const std::string& path) {
                                files::Kind::kConfig);
   const toml::table doc = ParseTomlConfig(c.text, path);
   for (auto&& [key, node] : doc) {
-    static const std::set<std::string, std::less<>> kOwn = {"service", "hours", "camera",
-                                                            "side_camera", "outbox"};
+    const auto& own = ServiceTables();
     const auto& computation = pipeline::ComputationTables();
-    if (!kOwn.count(key.str()) &&
+    if (std::find(own.begin(), own.end(), key.str()) == own.end() &&
         std::find(computation.begin(), computation.end(), key.str()) == computation.end())
       throw ConfigError(fmt::format(
           "{}: unknown table '{}' (known: [service], [hours], [[camera]], [side_camera], "

@@ -26,10 +26,14 @@ struct Scan {
   const std::vector<SyncSample>& sb;  // sorted by t
   TimeNs max_gap;
 
+  // Camera b's first sample at or after its stamp t.
+  std::vector<SyncSample>::const_iterator From(TimeNs t) const {
+    return std::lower_bound(sb.begin(), sb.end(), t,
+                            [](const SyncSample& s, TimeNs v) { return s.t < v; });
+  }
   // Camera b's pixel and σ at its stamp t (interpolated), or false.
   bool At(TimeNs t, Eigen::Vector2d& px, double& sigma) const {
-    const auto it = std::lower_bound(sb.begin(), sb.end(), t,
-                                     [](const SyncSample& s, TimeNs v) { return s.t < v; });
+    const auto it = From(t);
     if (it == sb.end() || it == sb.begin()) return false;
     const auto prev = it - 1;
     if (it->t - prev->t > max_gap) return false;
@@ -94,9 +98,10 @@ struct Scan {
   Eigen::Vector2d Velocity(TimeNs t, double half_s) const {
     double sw = 0, sx = 0, sxx = 0;
     Eigen::Vector2d sy = Eigen::Vector2d::Zero(), sxy = Eigen::Vector2d::Zero();
-    for (const SyncSample& s : sb) {
+    const TimeNs until = t + FromSeconds(half_s);
+    for (auto it = From(t - FromSeconds(half_s)); it != sb.end() && it->t <= until; ++it) {
+      const SyncSample& s = *it;
       const double x = ToSeconds(s.t - t);
-      if (std::abs(x) > half_s) continue;
       const double w = 1.0 / (s.sigma_px * s.sigma_px);
       sw += w;
       sx += w * x;

@@ -93,12 +93,13 @@ const std::vector<std::string>& ComputationTables();
 Computation ReadComputation(const toml::table& doc, const std::string& file,
                             toml::table* echo = nullptr);
 
-// A file holding a computation: a departure folder's configuration.toml
-// or a service configuration (its [service], [hours], [[camera]],
-// [side_camera] and [outbox] are passed over, any other table refused);
-// `path` empty: the defaults. Each key of `overrides`' tables replaces the
-// file's (a command line's options).
-Computation LoadComputation(const std::string& path, const toml::table& overrides = {});
+// A file holding a computation: a departure folder's configuration.toml,
+// or a file that holds it beside tables of its own, `other_tables`, which
+// are passed over (a service configuration: service::ServiceTables()); any
+// other table is refused. `path` empty: the defaults. Each key of
+// `overrides`' tables replaces the file's (a command line's options).
+Computation LoadComputation(const std::string& path, const toml::table& overrides = {},
+                            const std::vector<std::string>& other_tables = {});
 
 // The raw triangulation options that go with the computation.
 triangulate::JobOptions RawTriangulationOptions(const Computation& c);

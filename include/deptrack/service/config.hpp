@@ -75,6 +75,9 @@ struct ServiceConfig {
   std::string effective;                        // every key's value in effect, as TOML
 };
 
+// The service configuration's own tables (the rest are the computation's).
+const std::vector<std::string>& ServiceTables();
+
 // Throws ConfigError (file:line:column: [table]: message) for anything
 // wrong in the file itself.
 ServiceConfig LoadServiceConfig(const std::string& path);
